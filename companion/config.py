@@ -1,0 +1,170 @@
+"""Mission and method configuration: pydantic models loaded from YAML under ``mission_configs/``.
+
+Errors name the file, the field path and what is allowed::
+
+    mission_configs/demo.yaml: method.belief.gamma: Input should be less than or equal to 1 (got 1.5)
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal, TypeVar
+
+import yaml
+from pydantic import Field, ValidationError
+
+from companion.belief.config import BeliefConfig
+from companion.configbase import StrictModel
+from companion.coverage.config import CoverageConfig
+from companion.planning.config import DistanceBands, ExecutionConfig, PlannerConfig
+from companion.types import ActionSteps
+
+
+M = TypeVar("M", bound=StrictModel)
+
+
+class ConfigError(ValueError):
+    """A configuration file that cannot be used; the message says where and why."""
+
+
+class AblationConfig(StrictModel):
+    """The switches of the paper's `tab:ablation`. All True = the full method."""
+
+    dual_layer: bool = True
+    """False: w/o dual-layer belief mapping (no intuition and no evidence layer)."""
+    evidence_layer: bool = True
+    """False: w/o evidence layer (fusion reduces to the intuition-only map)."""
+    object_reasoning: bool = True
+    """False: w/o object-conditioned reasoning (no target cue, no qualification)."""
+    qualification: bool = True
+    """False: w/o conservative evidence qualification."""
+    regional_guidance: bool = True
+    """False: w/o egocentric regional guidance."""
+    commitment: bool = True
+    """False: w/o commitment memory (the instantaneous candidate goes to the planner)."""
+
+
+ABLATIONS: dict[str, AblationConfig] = {
+    "aerobelief": AblationConfig(),
+    "no-dual-layer": AblationConfig(dual_layer=False),
+    "no-evidence": AblationConfig(evidence_layer=False),
+    "no-object-reasoning": AblationConfig(object_reasoning=False),
+    "no-qualification": AblationConfig(qualification=False),
+    "no-regional": AblationConfig(regional_guidance=False),
+    "no-commitment": AblationConfig(commitment=False),
+    "vanilla": AblationConfig(
+        dual_layer=False,
+        evidence_layer=False,
+        object_reasoning=False,
+        qualification=False,
+        regional_guidance=False,
+        commitment=False,
+    ),
+}
+
+
+class ActionSpaceConfig(StrictModel):
+    horizontal_step_m: float = Field(5.0, gt=0)
+    """Forward / left / right translation (UAV-ON: 5 m)."""
+    vertical_step_m: float = Field(2.0, gt=0)
+    """Ascend / descend (UAV-ON: 2 m)."""
+    yaw_step_deg: float = Field(15.0, gt=0)
+    """Rotate left / right (UAV-ON: 15 degrees)."""
+    max_actions: int = Field(150, ge=1)
+    """Action budget of an episode (UAV-ON: 150)."""
+
+    def steps(self) -> ActionSteps:
+        return ActionSteps(self.horizontal_step_m, self.vertical_step_m, self.yaw_step_deg)
+
+
+class CameraConfig(StrictModel):
+    hfov_deg: float = Field(90.0, gt=0, lt=180)
+    rgb_size: tuple[int, int] = (512, 512)
+    """RGB width, height in pixels."""
+    depth_size: tuple[int, int] = (256, 256)
+    """Depth (and instance id) width, height in pixels."""
+    max_range_m: float = Field(100.0, gt=0)
+    """Depth clip range (UAV-ON: 100 m)."""
+
+
+class MethodConfig(StrictModel):
+    """Everything that tunes the decision core."""
+
+    ablation: AblationConfig = AblationConfig()
+    belief: BeliefConfig = BeliefConfig()
+    coverage: CoverageConfig = CoverageConfig()
+    planner: PlannerConfig = PlannerConfig()
+    execution: ExecutionConfig = ExecutionConfig()
+    bands: DistanceBands = DistanceBands()
+    search_half_extent_m: float = Field(50.0, gt=0)
+    """The search area is a box of +/- this around the start (UAV-ON: 50 m)."""
+
+
+class PerceptionConfig(StrictModel):
+    backend: Literal["sim", "openai", "transformers"] = "sim"
+    profile: str = "vlm-default"
+    """Error profile of the simulated observer (a YAML under sim/observer/profiles)."""
+    endpoint: str | None = None
+    model: str | None = None
+    timeout_s: float = Field(20.0, gt=0)
+
+
+class MissionConfig(StrictModel):
+    name: str = "mission"
+    method: MethodConfig = MethodConfig()
+    actions: ActionSpaceConfig = ActionSpaceConfig()
+    cameras: CameraConfig = CameraConfig()
+    perception: PerceptionConfig = PerceptionConfig()
+    extra: dict[str, Any] = Field(default_factory=dict)
+    """Sections owned by the runners (episode selection, vehicle link, telemetry)."""
+
+
+def _format_errors(source: str, err: ValidationError) -> str:
+    lines = []
+    for e in err.errors():
+        loc = ".".join(str(p) for p in e["loc"]) or "<root>"
+        got = e.get("input")
+        got_txt = "" if isinstance(got, dict) else f" (got {got!r})"
+        if e["type"] == "extra_forbidden":
+            lines.append(f"{source}: {loc}: unknown field; check the spelling against the documented fields")
+        else:
+            lines.append(f"{source}: {loc}: {e['msg']}{got_txt}")
+    return "\n".join(lines)
+
+
+def parse_config(model: type[M], data: Any, source: str) -> M:
+    """Validate ``data`` as ``model``; errors become one ConfigError naming ``source`` and fields."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
+    try:
+        return model.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(_format_errors(source, err)) from None
+
+
+def load_yaml(path: str | Path) -> Any:
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: no such file; pass an existing YAML file (see mission_configs/)") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{p}: not valid YAML: {err}") from None
+
+
+def load_mission(path: str | Path) -> MissionConfig:
+    """Load a mission YAML; ``method.variant: NAME`` starts from one of the ABLATIONS presets."""
+    data = load_yaml(path)
+    if isinstance(data, dict):
+        method = data.get("method")
+        if isinstance(method, dict) and "variant" in method:
+            variant = method.pop("variant")
+            if variant not in ABLATIONS:
+                raise ConfigError(f"{path}: method.variant: unknown {variant!r}; allowed: {', '.join(ABLATIONS)}")
+            abl = {**ABLATIONS[variant].model_dump(), **(method.get("ablation") or {})}
+            method["ablation"] = abl
+    return parse_config(MissionConfig, data, str(path))

@@ -1,0 +1,23 @@
+"""Base model for every config section: strict, immutable, errors that name the field."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict
+
+
+class StrictModel(BaseModel):
+    """Unknown keys are errors (a typo must not silently fall back to a default)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, use_attribute_docstrings=True)
+
+
+class MatchWeights(StrictModel):
+    """A weight per qualified match type (used for alpha_L(m) in `eq:view_projection`)."""
+
+    exact: float
+    strong_semantic: float
+    weak_contextual: float
+    none: float = 0.0
+
+    def of(self, match: str) -> float:
+        return float(getattr(self, str(match)))

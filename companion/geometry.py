@@ -1,0 +1,176 @@
+"""Camera and grid geometry shared by belief mapping, coverage and the execution backbone.
+
+Cameras are gimbal-stabilised: their extrinsics depend on the vehicle position and heading only
+(roll and pitch of the airframe are compensated), which is how the four UAV-ON cameras behave.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import numpy.typing as npt
+
+from companion.types import CameraFrame, CameraIntrinsics, Pose
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class CameraMount:
+    """Mounting of one camera on the body (FRD): yaw right of the nose, pitch down from level."""
+
+    name: str
+    yaw_deg: float
+    pitch_down_deg: float
+
+
+DEFAULT_MOUNTS: tuple[CameraMount, ...] = (
+    CameraMount("front", 0.0, 0.0),
+    CameraMount("left", -90.0, 0.0),
+    CameraMount("right", 90.0, 0.0),
+    CameraMount("down", 0.0, 90.0),
+)
+MOUNTS_BY_NAME: dict[str, CameraMount] = {m.name: m for m in DEFAULT_MOUNTS}
+
+# Optical frame (x right, y down, z forward) expressed in the body frame (x fwd, y right, z down)
+# for a camera looking straight ahead.
+_R_BODY_FROM_OPTICAL_FRONT = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+
+
+def _rot_z(angle_deg: float) -> FloatArray:
+    a = math.radians(angle_deg)
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _rot_y(angle_deg: float) -> FloatArray:
+    a = math.radians(angle_deg)
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def r_body_from_optical(mount: CameraMount) -> FloatArray:
+    """Rotation taking optical-frame vectors to body FRD vectors for a mounted camera."""
+    return _rot_z(mount.yaw_deg) @ _rot_y(-mount.pitch_down_deg) @ _R_BODY_FROM_OPTICAL_FRONT
+
+
+def tf_camera_to_world(pose: Pose, mount: CameraMount) -> FloatArray:
+    """4x4 transform from the camera optical frame to world NED for a vehicle at ``pose``."""
+    tf = np.eye(4)
+    tf[:3, :3] = _rot_z(pose.yaw_deg) @ r_body_from_optical(mount)
+    tf[:3, 3] = (pose.north_m, pose.east_m, pose.down_m)
+    return tf
+
+
+@lru_cache(maxsize=32)
+def _unit_rays_cached(width: int, height: int, fx: float, fy: float, cx: float, cy: float) -> FloatArray:
+    u = (np.arange(width) + 0.5 - cx) / fx
+    v = (np.arange(height) + 0.5 - cy) / fy
+    uu, vv = np.meshgrid(u, v)
+    rays = np.stack([uu, vv, np.ones_like(uu)], axis=-1)
+    rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
+    rays.setflags(write=False)
+    return rays
+
+
+def unit_rays(intrinsics: CameraIntrinsics) -> FloatArray:
+    """Unit ray direction of every pixel centre in the optical frame, shape (H, W, 3); cached."""
+    k = intrinsics
+    return _unit_rays_cached(k.width, k.height, k.fx, k.fy, k.cx, k.cy)
+
+
+def depth_to_world_points(
+    frame: CameraFrame, stride: int = 1, max_range_m: float | None = None
+) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+    """World NED points of the depth pixels (every ``stride``-th row and column).
+
+    Returns ``(points (H', W', 3), hit)`` where ``hit`` marks pixels whose ray met a surface before
+    the clip range (sky and clipped pixels are ``False``; their points lie at the clip range).
+    """
+    rays = unit_rays(frame.depth_intrinsics)[::stride, ::stride]
+    depth = frame.depth_m[::stride, ::stride].astype(np.float64)
+    clip = frame.max_range_m if max_range_m is None else min(max_range_m, frame.max_range_m)
+    hit = depth < min(clip, frame.max_range_m) - 1e-3
+    rot = frame.tf_camera_to_world[:3, :3]
+    origin = frame.tf_camera_to_world[:3, 3]
+    points = origin + np.minimum(depth, clip)[..., None] * (rays @ rot.T)
+    return points, hit
+
+
+def world_to_pixel(frame: CameraFrame, north_m: float, east_m: float, down_m: float) -> tuple[float, float, float]:
+    """Project a world point into ``frame``'s depth image: (u_norm, v_norm, z_forward_m)."""
+    tf = frame.tf_camera_to_world
+    rel = np.array([north_m, east_m, down_m]) - tf[:3, 3]
+    cam = tf[:3, :3].T @ rel
+    k = frame.depth_intrinsics
+    if cam[2] <= 1e-6:
+        return math.nan, math.nan, float(cam[2])
+    u = (k.fx * cam[0] / cam[2] + k.cx) / k.width
+    v = (k.fy * cam[1] / cam[2] + k.cy) / k.height
+    return float(u), float(v), float(cam[2])
+
+
+def pixel_ray_world(frame: CameraFrame, u_norm: float, v_norm: float) -> FloatArray:
+    """Unit world-frame ray through a normalised image point of ``frame``."""
+    k = frame.depth_intrinsics
+    x = (u_norm * k.width - k.cx) / k.fx
+    y = (v_norm * k.height - k.cy) / k.fy
+    ray = np.array([x, y, 1.0])
+    ray /= np.linalg.norm(ray)
+    return frame.tf_camera_to_world[:3, :3] @ ray
+
+
+class GridMap:
+    """A world-aligned 2-D grid: the one owner of origin, resolution and the two converters.
+
+    Cell (i, j) covers north in [origin_north_m + i*res, +res) and east in
+    [origin_east_m + j*res, +res); rows follow north, columns follow east.
+    """
+
+    def __init__(self, origin_north_m: float, origin_east_m: float, resolution_m: float, rows: int, cols: int):
+        if resolution_m <= 0:
+            raise ValueError(f"resolution_m must be positive, got {resolution_m}")
+        self.origin_north_m = float(origin_north_m)
+        self.origin_east_m = float(origin_east_m)
+        self.resolution_m = float(resolution_m)
+        self.rows = int(rows)
+        self.cols = int(cols)
+
+    @classmethod
+    def around(cls, center_north_m: float, center_east_m: float, half_extent_m: float, resolution_m: float):  # type: ignore[no-untyped-def]
+        """A square grid centred on a point, ``half_extent_m`` each side (rounded up to whole cells)."""
+        n = math.ceil(2.0 * half_extent_m / resolution_m)
+        half = n * resolution_m / 2.0
+        return cls(center_north_m - half, center_east_m - half, resolution_m, n, n)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.rows, self.cols
+
+    def world_to_cell(self, north_m: npt.ArrayLike, east_m: npt.ArrayLike) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """World (north, east) -> integer cell indices (may be out of bounds; see ``in_bounds``)."""
+        i = np.floor((np.asarray(north_m, dtype=np.float64) - self.origin_north_m) / self.resolution_m)
+        j = np.floor((np.asarray(east_m, dtype=np.float64) - self.origin_east_m) / self.resolution_m)
+        return i.astype(np.int64), j.astype(np.int64)
+
+    def cell_to_world(self, i: npt.ArrayLike, j: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Cell indices -> world (north, east) of the cell centres."""
+        north = self.origin_north_m + (np.asarray(i, dtype=np.float64) + 0.5) * self.resolution_m
+        east = self.origin_east_m + (np.asarray(j, dtype=np.float64) + 0.5) * self.resolution_m
+        return north, east
+
+    def in_bounds(self, i: npt.ArrayLike, j: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+        ii, jj = np.asarray(i), np.asarray(j)
+        return (ii >= 0) & (ii < self.rows) & (jj >= 0) & (jj < self.cols)
+
+    def cell_centers(self) -> tuple[FloatArray, FloatArray]:
+        """(north, east) of every cell centre, each of shape (rows, cols); cached."""
+        cached = getattr(self, "_centers", None)
+        if cached is None:
+            ii, jj = np.meshgrid(np.arange(self.rows), np.arange(self.cols), indexing="ij")
+            cached = self.cell_to_world(ii, jj)
+            self._centers = cached
+        return cached
