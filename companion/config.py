@@ -16,7 +16,9 @@ from pydantic import Field, ValidationError
 from companion.belief.config import BeliefConfig
 from companion.configbase import StrictModel
 from companion.coverage.config import CoverageConfig
-from companion.planning.config import DistanceBands, ExecutionConfig, PlannerConfig
+from companion.perception.qualification import QualificationConfig
+from companion.planning.config import DistanceBands, ExecutionConfig
+from companion.planning.planner import PlannerConfig
 from companion.types import ActionSteps
 
 
@@ -91,6 +93,7 @@ class MethodConfig(StrictModel):
     """Everything that tunes the decision core."""
 
     ablation: AblationConfig = AblationConfig()
+    qualification: QualificationConfig = QualificationConfig()
     belief: BeliefConfig = BeliefConfig()
     coverage: CoverageConfig = CoverageConfig()
     planner: PlannerConfig = PlannerConfig()

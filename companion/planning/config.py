@@ -30,6 +30,3 @@ class ExecutionConfig(StrictModel):
     stop_range_margin_m: float = Field(4.0, ge=0)
     """A stop passes only when the estimated 3-D range is within success_radius_m minus this margin."""
 
-
-class PlannerConfig(StrictModel):
-    pass
