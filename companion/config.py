@@ -21,7 +21,6 @@ from companion.planning.config import DistanceBands, ExecutionConfig
 from companion.planning.planner import PlannerConfig
 from companion.types import ActionSteps
 
-
 M = TypeVar("M", bound=StrictModel)
 
 
@@ -167,7 +166,9 @@ def load_mission(path: str | Path) -> MissionConfig:
         if isinstance(method, dict) and "variant" in method:
             variant = method.pop("variant")
             if variant not in ABLATIONS:
-                raise ConfigError(f"{path}: method.variant: unknown {variant!r}; allowed: {', '.join(ABLATIONS)}")
+                raise ConfigError(
+                    f"{path}: method.variant: unknown {variant!r}; allowed: {', '.join(ABLATIONS)}"
+                )
             abl = {**ABLATIONS[variant].model_dump(), **(method.get("ablation") or {})}
             method["ablation"] = abl
     return parse_config(MissionConfig, data, str(path))

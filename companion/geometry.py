@@ -100,7 +100,9 @@ def depth_to_world_points(
     return points, hit
 
 
-def world_to_pixel(frame: CameraFrame, north_m: float, east_m: float, down_m: float) -> tuple[float, float, float]:
+def world_to_pixel(
+    frame: CameraFrame, north_m: float, east_m: float, down_m: float
+) -> tuple[float, float, float]:
     """Project a world point into ``frame``'s depth image: (u_norm, v_norm, z_forward_m)."""
     tf = frame.tf_camera_to_world
     rel = np.array([north_m, east_m, down_m]) - tf[:3, 3]
@@ -130,7 +132,9 @@ class GridMap:
     [origin_east_m + j*res, +res); rows follow north, columns follow east.
     """
 
-    def __init__(self, origin_north_m: float, origin_east_m: float, resolution_m: float, rows: int, cols: int):
+    def __init__(
+        self, origin_north_m: float, origin_east_m: float, resolution_m: float, rows: int, cols: int
+    ):
         if resolution_m <= 0:
             raise ValueError(f"resolution_m must be positive, got {resolution_m}")
         self.origin_north_m = float(origin_north_m)
@@ -150,7 +154,9 @@ class GridMap:
     def shape(self) -> tuple[int, int]:
         return self.rows, self.cols
 
-    def world_to_cell(self, north_m: npt.ArrayLike, east_m: npt.ArrayLike) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    def world_to_cell(
+        self, north_m: npt.ArrayLike, east_m: npt.ArrayLike
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
         """World (north, east) -> integer cell indices (may be out of bounds; see ``in_bounds``)."""
         i = np.floor((np.asarray(north_m, dtype=np.float64) - self.origin_north_m) / self.resolution_m)
         j = np.floor((np.asarray(east_m, dtype=np.float64) - self.origin_east_m) / self.resolution_m)

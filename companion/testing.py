@@ -30,7 +30,9 @@ class Box:
     color_rgb: tuple[int, int, int] = (180, 60, 60)
 
 
-def _ray_box(origin: npt.NDArray[np.float64], dirs: npt.NDArray[np.float64], box: Box) -> npt.NDArray[np.float64]:
+def _ray_box(
+    origin: npt.NDArray[np.float64], dirs: npt.NDArray[np.float64], box: Box
+) -> npt.NDArray[np.float64]:
     """Distance along each unit ray (NED) to the box, inf where missed (slab method)."""
     lo = np.array([box.north_m - box.half_north_m, box.east_m - box.half_east_m, -box.top_up_m])
     hi = np.array([box.north_m + box.half_north_m, box.east_m + box.half_east_m, -box.bottom_up_m])
@@ -100,7 +102,9 @@ def render_viewset(
 ) -> ViewSet:
     """All four UAV-ON views at ``pose`` over flat ground at ``ground_up_m`` with ``boxes``."""
     frames = {
-        m.name: render_frame(pose, m.name, boxes, ground_up_m, size, timestamp_us=timestamp_us, max_range_m=max_range_m)
+        m.name: render_frame(
+            pose, m.name, boxes, ground_up_m, size, timestamp_us=timestamp_us, max_range_m=max_range_m
+        )
         for m in DEFAULT_MOUNTS
     }
     return ViewSet(pose=pose, frames=frames, timestamp_us=timestamp_us)

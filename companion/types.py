@@ -93,7 +93,12 @@ class Pose:
         return wrap_deg(absolute - self.yaw_deg)
 
     def as_dict(self) -> dict[str, float]:
-        return {"north_m": self.north_m, "east_m": self.east_m, "down_m": self.down_m, "yaw_deg": self.yaw_deg}
+        return {
+            "north_m": self.north_m,
+            "east_m": self.east_m,
+            "down_m": self.down_m,
+            "yaw_deg": self.yaw_deg,
+        }
 
 
 @dataclass(frozen=True, slots=True)

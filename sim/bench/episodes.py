@@ -10,6 +10,7 @@ metrics only: ``Episode.target_spec()`` is all the agent ever gets.
 from __future__ import annotations
 
 import gzip
+import itertools
 import json
 import math
 import re
@@ -24,14 +25,22 @@ from companion.types import Pose, SizeClass, TargetSpec, wrap_deg
 
 SIZE_SHARES: dict[str, float] = {"small": 0.60, "mid": 0.23, "big": 0.18}
 """UAV-ON size-class shares (normalised when drawing)."""
-GEODESIC_QUANTILES_M: tuple[tuple[float, float], ...] = ((0.0, 8.0), (0.086, 20.0), (0.5, 58.0), (0.9, 92.0), (1.0, 130.0))
+GEODESIC_QUANTILES_M: tuple[tuple[float, float], ...] = (
+    (0.0, 8.0),
+    (0.086, 20.0),
+    (0.5, 58.0),
+    (0.9, 92.0),
+    (1.0, 130.0),
+)
 """Piecewise-linear CDF of UAV-ON's start-target geodesic distance: (cumulative share, metres)."""
 SPLIT_SEEDS: dict[str, int] = {"dev": 20_260_000, "test": 20_270_000}
 EPISODES_PER_SCENE = 25
 START_ALTITUDE_AGL_M = (8.0, 14.0)
 START_CLEARANCE_M = 1.5
 SEARCH_HALF_EXTENT_M = 50.0
-_SIZE_RE = re.compile(r"^\s*(small|mid|big|large|medium)\s*\(\s*([\d.]+)\s*\*\s*([\d.]+)\s*=\s*([\d.]+)\s*squares\s*\)\s*$")
+_SIZE_RE = re.compile(
+    r"^\s*(small|mid|big|large|medium)\s*\(\s*([\d.]+)\s*\*\s*([\d.]+)\s*=\s*([\d.]+)\s*squares\s*\)\s*$"
+)
 
 
 class EpisodeError(ValueError):
@@ -88,7 +97,11 @@ class Episode:
             },
         }
         if self.scene_seed is not None:
-            rec["scene"] = {"seed": self.scene_seed, "kind": self.scene_kind, "target_object_id": self.target_object_id}
+            rec["scene"] = {
+                "seed": self.scene_seed,
+                "kind": self.scene_kind,
+                "target_object_id": self.target_object_id,
+            }
         return rec
 
 
@@ -125,7 +138,9 @@ def episode_from_uavon(rec: dict[str, Any]) -> Episode:
         geo = float(info["geodesic_distance"])
         euc = float(info["euclidean_distance"])
     except (KeyError, TypeError, ValueError):
-        raise EpisodeError(f"episode {eid}: info needs numeric geodesic_distance and euclidean_distance") from None
+        raise EpisodeError(
+            f"episode {eid}: info needs numeric geodesic_distance and euclidean_distance"
+        ) from None
     name = str(_req(rec, "true_name", eid)).strip()
     if not name:
         raise EpisodeError(f"episode {eid}: true_name is empty")
@@ -183,7 +198,7 @@ def write_episodes(episodes: Sequence[Episode], path: str | Path) -> None:
 
 def _quantile_to_distance(u: float) -> float:
     pts = GEODESIC_QUANTILES_M
-    for (q0, d0), (q1, d1) in zip(pts, pts[1:], strict=False):
+    for (q0, d0), (q1, d1) in itertools.pairwise(pts):
         if u <= q1:
             return d0 + (d1 - d0) * (u - q0) / max(q1 - q0, 1e-9)
     return pts[-1][1]

@@ -23,7 +23,9 @@ def _target_xyz(record: Record) -> tuple[float, float, float]:
 
 def _distance(pose: Mapping[str, float], target: tuple[float, float, float]) -> float:
     return math.sqrt(
-        (pose["north_m"] - target[0]) ** 2 + (pose["east_m"] - target[1]) ** 2 + (pose["down_m"] - target[2]) ** 2
+        (pose["north_m"] - target[0]) ** 2
+        + (pose["east_m"] - target[1]) ** 2
+        + (pose["down_m"] - target[2]) ** 2
     )
 
 

@@ -24,10 +24,14 @@ def pose(n: float, e: float = 0.0, d: float = -10.0) -> dict[str, float]:
     return {"north_m": n, "east_m": e, "down_m": d, "yaw_deg": 0.0}
 
 
-def record(traj, actions, termination="stop", geodesic=30.0, target=(40.0, 0.0, -10.0), size="small", coverage=None):
+def record(
+    traj, actions, termination="stop", geodesic=30.0, target=(40.0, 0.0, -10.0), size="small", coverage=None
+):
     rec = {
         "trajectory": [pose(*p) if isinstance(p, tuple) else pose(p) for p in traj],
-        "actions": [{"action": a, "commanded_length_m": {"forward": 5.0, "ascend": 2.0}.get(a, 0.0)} for a in actions],
+        "actions": [
+            {"action": a, "commanded_length_m": {"forward": 5.0, "ascend": 2.0}.get(a, 0.0)} for a in actions
+        ],
         "termination": termination,
         "geodesic_distance_m": geodesic,
         "target": {"position_ned": list(target), "size_class": size},
@@ -93,5 +97,7 @@ def test_summary_from_records() -> None:
     assert s["by_size"]["small"]["episodes"] == 2 and s["by_size"]["small"]["sr"] == pytest.approx(0.5)
     assert s["episodes_per_s"] == pytest.approx(2.0)
     assert StopPrecision().compute([]) == 0.0
-    assert all(0.0 <= s[k] <= 1.0 for k in ("sr", "osr", "spl", "collision_rate", "stop_precision", "max_cov"))
+    assert all(
+        0.0 <= s[k] <= 1.0 for k in ("sr", "osr", "spl", "collision_rate", "stop_precision", "max_cov")
+    )
     assert not math.isnan(s["spl"])
