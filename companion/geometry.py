@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Self
 
 import numpy as np
 import numpy.typing as npt
@@ -144,7 +145,9 @@ class GridMap:
         self.cols = int(cols)
 
     @classmethod
-    def around(cls, center_north_m: float, center_east_m: float, half_extent_m: float, resolution_m: float):  # type: ignore[no-untyped-def]
+    def around(
+        cls, center_north_m: float, center_east_m: float, half_extent_m: float, resolution_m: float
+    ) -> Self:
         """A square grid centred on a point, ``half_extent_m`` each side (rounded up to whole cells)."""
         n = math.ceil(2.0 * half_extent_m / resolution_m)
         half = n * resolution_m / 2.0

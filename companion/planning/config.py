@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from companion.configbase import StrictModel
+from companion.types import SizeClass
 
 
 class DistanceBands(StrictModel):
@@ -15,18 +16,143 @@ class DistanceBands(StrictModel):
     far_m: tuple[float, float] = (40.0, 100.0)
 
     def extent(self, band: str) -> tuple[float, float]:
-        return {"near": self.near_m, "mid": self.mid_m, "far": self.far_m}.get(str(band), (0.0, self.far_m[1]))
+        return {"near": self.near_m, "mid": self.mid_m, "far": self.far_m}.get(
+            str(band), (0.0, self.far_m[1])
+        )
+
+
+class SizeClassValues(StrictModel):
+    """One positive number per target size class s_g."""
+
+    small: float = Field(gt=0)
+    mid: float = Field(gt=0)
+    big: float = Field(gt=0)
+
+    def of(self, size_class: SizeClass) -> float:
+        return float(getattr(self, str(size_class)))
+
+
+class SizeClassBands(StrictModel):
+    """One (low, high) interval per target size class s_g."""
+
+    small: tuple[float, float]
+    mid: tuple[float, float]
+    big: tuple[float, float]
+
+    @model_validator(mode="after")
+    def _ordered(self) -> SizeClassBands:
+        for name in ("small", "mid", "big"):
+            lo, hi = getattr(self, name)
+            if not 0.0 <= lo < hi:
+                raise ValueError(f"{name}: band must satisfy 0 <= low < high, got ({lo}, {hi})")
+        return self
+
+    def of(self, size_class: SizeClass) -> tuple[float, float]:
+        lo, hi = getattr(self, str(size_class))
+        return float(lo), float(hi)
 
 
 class ExecutionConfig(StrictModel):
+    """The shared execution backbone (`app:backbone`, "Shared Execution Pipeline")."""
+
+    # ---- collision checking -----------------------------------------------------------------------
     collision_margin_m: float = Field(1.5, ge=0)
     """Clearance the swept volume of a motion keeps from any depth return."""
+    vehicle_radius_m: float = Field(0.5, ge=0)
+    """Radius of the sphere that bounds the airframe (rotor tips); the swept capsule has radius
+    vehicle_radius_m + collision_margin_m."""
+    thin_obstacle_width_m: float = Field(0.2, gt=0)
+    """Narrowest obstacle (pole, trunk) every translation must see: the depth stride is the largest
+    one whose sample spacing at the farthest checked range (step + capsule radius), at the widest
+    (central) pixel, stays below this width, so such an obstacle is hit by at least one sampled ray
+    (256 px at 90 degrees: stride 3). Wider surfaces are then sampled at most this far apart, a gap
+    the collision margin absorbs."""
+    max_depth_stride: int = Field(4, ge=1)
+    """Upper bound on the depth-image stride of the collision check (speed on coarse cameras)."""
+
+    # ---- boundary and altitude --------------------------------------------------------------------
+    fence_margin_m: float = Field(1.0, ge=0)
+    """A translation's path and end point keep this horizontal distance inside the fence polygon."""
     min_altitude_agl_m: float = Field(3.0, ge=0)
     """Minimum-altitude protection: no descent below this height above ground."""
     max_altitude_agl_m: float = Field(40.0, gt=0)
-    """Top of the altitude band."""
+    """Top of the altitude band. No camera looks up: ascend is judged by the depth points the side
+    views see near its column, and the unseen column above is assumed free up to this ceiling."""
+
+    # ---- choosing an alternative ------------------------------------------------------------------
+    open_side_band_deg: float = Field(10.0, gt=0, lt=45)
+    """Openness of a side view: mean depth of the rows within this elevation of the horizon."""
+    open_side_range_m: float = Field(20.0, gt=0)
+    """Depth is clipped at this range when comparing the openness of two views."""
+
+    # ---- target-size-aware altitude regulation ----------------------------------------------------
+    preferred_agl_m: SizeClassBands = SizeClassBands(small=(4.0, 10.0), mid=(5.0, 14.0), big=(8.0, 18.0))
+    """Preferred height band above ground per target size class s_g: above its top, a descent may
+    replace a forward or rotate proposal when the down view shows clearance; it never descends below
+    the band's bottom."""
+    regulation_max_consecutive: int = Field(3, ge=1)
+    """At most this many regulation descents in a row ..."""
+    regulation_cooldown_steps: int = Field(5, ge=1)
+    """... then (or after any ascend, i.e. the planner wants height) none for this many steps."""
+
+    # ---- recovery ---------------------------------------------------------------------------------
+    recovery_duration_steps: int = Field(4, ge=1)
+    """A recovery mode keeps its corrective motion for this many steps."""
+    boundary_window_steps: int = Field(8, ge=1)
+    """Window over which fence refusals are counted ..."""
+    boundary_contacts_to_recover: int = Field(3, ge=1)
+    """... and this many of them start a boundary recovery toward the interior."""
+    progress_window_steps: int = Field(12, ge=2)
+    """Low progress: net 3-D displacement over this many steps ..."""
+    min_progress_m: float = Field(4.0, gt=0)
+    """... below this starts a recovery away from the stagnant area."""
+    oscillation_length: int = Field(4, ge=3)
+    """Oscillation: the last this-many actions (the proposal included) alternate between two
+    opposite actions (rotate_left/rotate_right, left/right, ascend/descend)."""
+    recovery_boundary_zone_m: float = Field(5.0, ge=0)
+    """Within this fence clearance every recovery heads toward the interior."""
+    recovery_min_escape_m: float = Field(1.0, gt=0)
+    """Away-from-stagnation needs the current position this far from the window's centroid;
+    closer (e.g. rotating in place), recovery heads into the most open view instead."""
+    recovery_max_offset_deg: float = Field(50.0, gt=0, le=90)
+    """Recovery translates (forward/left/right) only within this angle of its heading; otherwise it
+    rotates toward the heading."""
+
+    # ---- stop verification ------------------------------------------------------------------------
     success_radius_m: float = Field(20.0, gt=0)
     """delta: stop succeeds within this 3-D distance of the target."""
     stop_range_margin_m: float = Field(4.0, ge=0)
     """A stop passes only when the estimated 3-D range is within success_radius_m minus this margin."""
+    default_footprint_m2: SizeClassValues = SizeClassValues(small=0.75, mid=7.3, big=24.5)
+    """Footprint assumed when the target spec has none (UAV-ON medians: small 0.75, mid 7.3; big is the
+    median of the sampled big targets)."""
+    reference_offset_factor: float = Field(0.5, ge=0)
+    """Depth hits the target's near surface; its reference point may be up to this times
+    sqrt(footprint) farther (0.5: the centre of a square footprint seen face on; elongated targets
+    seen end on exceed it, which the range margin absorbs)."""
+    stop_point_patch_px: int = Field(2, ge=0)
+    """The depth at a claimed image point is the median over a square patch of this half size."""
+    stop_box_max_samples: int = Field(1024, ge=16)
+    """The median over a claimed box uses at most about this many depth pixels (strided)."""
+    stop_hotspot_min_evidence: float = Field(0.0, ge=0)
+    """A hotspot gives a range estimate only when its evidence exceeds this."""
+    stop_hotspot_fov_tolerance_deg: float = Field(10.0, ge=0)
+    """A hotspot must lie within the claiming view's field of view widened by this."""
+    approach_descend_elevation_deg: float = Field(60.0, gt=0, le=90)
+    """A rejected stop whose claim lies at least this far below the horizon is approached by descending."""
 
+    @model_validator(mode="after")
+    def _band(self) -> ExecutionConfig:
+        if self.min_altitude_agl_m >= self.max_altitude_agl_m:
+            raise ValueError("min_altitude_agl_m must be below max_altitude_agl_m")
+        return self
+
+    @property
+    def clearance_m(self) -> float:
+        """Radius of the swept capsule: vehicle radius plus collision margin."""
+        return self.vehicle_radius_m + self.collision_margin_m
+
+    @property
+    def stop_threshold_m(self) -> float:
+        """Largest estimated range to the target reference point at which a stop passes."""
+        return self.success_radius_m - self.stop_range_margin_m
