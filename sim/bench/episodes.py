@@ -33,6 +33,8 @@ GEODESIC_QUANTILES_M: tuple[tuple[float, float], ...] = (
     (1.0, 130.0),
 )
 """Piecewise-linear CDF of UAV-ON's start-target geodesic distance: (cumulative share, metres)."""
+YAW_DECIMALS = 6
+"""Start yaw is kept to 1e-6 deg so that it survives the quaternion of the file form exactly."""
 SPLIT_SEEDS: dict[str, int] = {"dev": 20_260_000, "test": 20_270_000}
 EPISODES_PER_SCENE = 25
 START_ALTITUDE_AGL_M = (8.0, 14.0)
@@ -153,7 +155,7 @@ def episode_from_uavon(rec: dict[str, Any]) -> Episode:
         size_dims_m=dims,
         description=str(_req(rec, "description", eid)).strip(),
         target_ned=(float(poses[0][0]), float(poses[0][1]), float(poses[0][2])),
-        start_pose=Pose(float(pos[0]), float(pos[1]), float(pos[2]), wrap_deg(yaw_deg)),
+        start_pose=Pose(float(pos[0]), float(pos[1]), float(pos[2]), round(wrap_deg(yaw_deg), YAW_DECIMALS)),
         geodesic_distance_m=geo,
         euclidean_distance_m=euc,
         scene_seed=scene.get("seed"),
@@ -204,6 +206,23 @@ def _quantile_to_distance(u: float) -> float:
     return pts[-1][1]
 
 
+def _dims_as_written(dims: tuple[float, float]) -> tuple[float, float]:
+    """Footprint sides as the size string stores them, so an episode equals its file form."""
+    return round(dims[0], 1), round(dims[1], 1)
+
+
+def _offset_in_box(horiz_m: float, half_m: float, rng: np.random.Generator) -> tuple[float, float]:
+    """A horizontal offset of length ``horiz_m`` (capped at the box diagonal) inside a +/-half_m box."""
+    horiz_m = min(horiz_m, half_m * math.sqrt(2.0))
+    if horiz_m <= half_m:
+        theta = float(rng.uniform(-math.pi, math.pi))
+    else:
+        # Only bearings near a diagonal keep both components inside the box.
+        lo, hi = math.acos(half_m / horiz_m), math.asin(half_m / horiz_m)
+        theta = float(rng.uniform(min(lo, hi), max(lo, hi))) + float(rng.integers(4)) * math.pi / 2.0
+    return horiz_m * math.cos(theta), horiz_m * math.sin(theta)
+
+
 def _episodes_for_scene(seed: int, kind: str, first_index: int, count: int, prefix: str) -> list[Episode]:
     from sim.world.catalogue import CATEGORIES, describe, footprint_dims_m
     from sim.world.collision import Occupancy, SceneCollider
@@ -240,12 +259,10 @@ def _episodes_for_scene(seed: int, kind: str, first_index: int, count: int, pref
         for _ in range(12):
             # Aim the horizontal offset so that the 3-D distance lands near the wanted geodesic.
             alt = float(rng.uniform(*START_ALTITUDE_AGL_M))
-            horiz = math.sqrt(max(want**2 - (alt + target[2]) ** 2, 0.0)) * float(rng.uniform(0.75, 1.0))
-            bearing = float(rng.uniform(-math.pi, math.pi))
-            dn, de = horiz * math.cos(bearing), horiz * math.sin(bearing)
-            if max(abs(dn), abs(de)) > SEARCH_HALF_EXTENT_M - 2.0:
-                scale = (SEARCH_HALF_EXTENT_M - 2.0) / max(abs(dn), abs(de))
-                dn, de = dn * scale, de * scale
+            # The wanted distance is geodesic, which runs ~8 % over the straight line in these scenes.
+            start_up = float(scene.ground_up_m(tn, te)) + alt
+            horiz = math.sqrt(max((want / 1.08) ** 2 - (start_up + target[2]) ** 2, 0.0))
+            dn, de = _offset_in_box(horiz, SEARCH_HALF_EXTENT_M - 2.0, rng)
             sn, se = tn - dn, te - de
             sd = -(float(scene.ground_up_m(sn, se)) + alt)
             if not collider.point_clear(sn, se, sd, START_CLEARANCE_M):
@@ -253,7 +270,7 @@ def _episodes_for_scene(seed: int, kind: str, first_index: int, count: int, pref
             geo = occupancy.geodesic_distance_m((sn, se, sd), target)
             if not math.isfinite(geo):
                 continue
-            pose = Pose(sn, se, sd, float(rng.uniform(-180.0, 180.0)))
+            pose = Pose(sn, se, sd, round(float(rng.uniform(-180.0, 180.0)), YAW_DECIMALS))
             err = abs(geo - want)
             if best is None or err < abs(best[0] - want):
                 best = (geo, pose, err)
@@ -268,12 +285,12 @@ def _episodes_for_scene(seed: int, kind: str, first_index: int, count: int, pref
                 map_name=f"{kind}_{seed}",
                 true_name=spec.name,
                 size_class=spec.size_class,
-                size_dims_m=footprint_dims_m(obj),
+                size_dims_m=_dims_as_written(footprint_dims_m(obj)),
                 description=describe(obj),
                 target_ned=target,
                 start_pose=pose,
-                geodesic_distance_m=float(geo),
-                euclidean_distance_m=pose.distance_to(*target),
+                geodesic_distance_m=round(float(geo), 3),
+                euclidean_distance_m=round(pose.distance_to(*target), 4),
                 scene_seed=seed,
                 scene_kind=kind,
                 target_object_id=obj.object_id,

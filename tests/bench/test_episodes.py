@@ -1,0 +1,67 @@
+"""Generated episode sets: determinism, feasibility, and the UAV-ON distributions."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from sim.bench.episodes import episode_stats, generate_episodes, read_episodes, write_episodes
+from sim.world.collision import SceneCollider
+from sim.world.generator import generate_scene
+
+
+@pytest.fixture(scope="module")
+def dev200():
+    return generate_episodes(200, split="dev")
+
+
+def test_deterministic_per_seed() -> None:
+    a = generate_episodes(6, seed=123)
+    b = generate_episodes(6, seed=123)
+    c = generate_episodes(6, seed=124)
+    assert [e.to_uavon() for e in a] == [e.to_uavon() for e in b]
+    assert [e.to_uavon() for e in a] != [e.to_uavon() for e in c]
+
+
+def test_feasible(dev200) -> None:
+    scenes = {}
+    for e in dev200[::7]:
+        key = (e.scene_seed, e.scene_kind)
+        if key not in scenes:
+            scenes[key] = SceneCollider(generate_scene(*key))
+        s = e.start_pose
+        # Target inside the +/-50 m search box around the start, start free of collision.
+        assert abs(e.target_ned[0] - s.north_m) <= 50.0 and abs(e.target_ned[1] - s.east_m) <= 50.0
+        assert scenes[key].point_clear(s.north_m, s.east_m, s.down_m, 1.0)
+        assert e.geodesic_distance_m >= e.euclidean_distance_m - 2.0  # one voxel of slack
+
+
+@pytest.mark.slow
+def test_distributions_match_uavon(dev200) -> None:
+    st = episode_stats(dev200)
+    assert st["count"] == 200
+    assert st["size_share"]["small"] == pytest.approx(0.60, abs=0.06)
+    assert st["size_share"]["mid"] == pytest.approx(0.23, abs=0.06)
+    assert st["size_share"]["big"] == pytest.approx(0.18, abs=0.06)
+    assert st["geodesic_m"]["median"] == pytest.approx(58.0, abs=6.0)
+    # UAV-ON's p90 (92 m) is out of reach of a true shortest path inside a +/-50 m box here.
+    assert st["geodesic_m"]["p90"] > 70.0
+    assert 0.05 <= st["within_20m_share"] <= 0.12
+    assert st["categories"] >= 40
+
+
+def test_file_round_trip(tmp_path: Path, dev200) -> None:
+    path = tmp_path / "dev.json"
+    write_episodes(dev200[:10], path)
+    back = read_episodes(path)
+    assert back.rejected == []
+    assert [e.to_uavon() for e in back.episodes] == [e.to_uavon() for e in dev200[:10]]
+    # The agent's view of an episode holds nothing about where the target is.
+    spec = back.episodes[0].target_spec()
+    assert set(vars(spec) if hasattr(spec, "__dict__") else spec.__slots__) == {
+        "name",
+        "size_class",
+        "description",
+        "footprint_m2",
+    }
