@@ -1,0 +1,93 @@
+"""The renderer interface shared by both backends and the assembly of CameraFrames."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from types import TracebackType
+
+import numpy as np
+import numpy.typing as npt
+
+from companion.geometry import tf_camera_to_world
+from companion.types import CameraFrame, Pose, ViewSet
+from sim.render.camera import RigSpec
+from sim.render.config import RenderConfig
+from sim.render.mesh import SceneMesh
+
+F64 = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class ViewImages:
+    """What a backend produced for one view (arrays owned by the caller)."""
+
+    rgb: npt.NDArray[np.uint8] | None
+    depth_m: npt.NDArray[np.float32]
+    instance_id: npt.NDArray[np.int32]
+
+
+class GLContextUnavailable(RuntimeError):
+    """No headless OpenGL 3.3 context could be created (moderngl or EGL/Mesa missing)."""
+
+
+def empty_rgb() -> npt.NDArray[np.uint8]:
+    """The RGB image of a rig without a colour pass: shape (0, 0, 3)."""
+    return np.zeros((0, 0, 3), dtype=np.uint8)
+
+
+class Renderer(ABC):
+    """Renders the four gimbal-stabilised views of a static scene at a vehicle pose.
+
+    Frames: RGB (``rgb_size``; an empty (0, 0, 3) array when the rig has no colour pass, and then
+    ``rgb_intrinsics`` equal ``depth_intrinsics``), metric ray depth clipped at ``max_range_m`` (sky
+    and anything farther read exactly ``max_range_m``), and instance ids (0 for those pixels).
+    """
+
+    backend_name: str
+
+    def __init__(self, mesh: SceneMesh, rig: RigSpec, config: RenderConfig):
+        self.mesh = mesh
+        self.rig = rig
+        self.config = config
+
+    @property
+    def device(self) -> str:
+        """What does the work, in words (e.g. the OpenGL implementation)."""
+        return self.backend_name
+
+    def render(self, pose: Pose, timestamp_us: int = 0) -> ViewSet:
+        """All four views at ``pose``, stamped with ``timestamp_us``."""
+        tfs = [tf_camera_to_world(pose, mount) for mount in self.rig.mounts]
+        images = self._render_views(tfs)
+        frames = {
+            mount.name: CameraFrame(
+                name=mount.name,
+                rgb=empty_rgb() if img.rgb is None else img.rgb,
+                depth_m=img.depth_m,
+                rgb_intrinsics=self.rig.depth if self.rig.rgb is None else self.rig.rgb,
+                depth_intrinsics=self.rig.depth,
+                tf_camera_to_world=tf,
+                timestamp_us=timestamp_us,
+                max_range_m=self.rig.max_range_m,
+                instance_id=img.instance_id,
+            )
+            for mount, tf, img in zip(self.rig.mounts, tfs, images, strict=True)
+        }
+        return ViewSet(pose=pose, frames=frames, timestamp_us=timestamp_us)
+
+    @abstractmethod
+    def _render_views(self, tfs: list[F64]) -> list[ViewImages]:
+        """One ViewImages per camera-to-world transform, in order."""
+
+    @abstractmethod
+    def close(self) -> None:
+        """Release backend resources; the renderer cannot render afterwards. Idempotent."""
+
+    def __enter__(self) -> Renderer:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()

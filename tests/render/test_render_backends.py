@@ -1,0 +1,176 @@
+"""Backend agreement and selection, the camera rig, the benchmark and the sample frames."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import os
+
+import cv2
+import numpy as np
+import pytest
+from render_analytic import TinyScene, flat_terrain, frame_rays, ray_plane_up
+
+import sim.render.gl_backend as gl_backend
+from companion.perception.base import CameraRig
+from companion.types import Pose, ViewSet
+from sim.render import GLContextUnavailable, SimCameraRig, benchmark_render, make_renderer
+from sim.render.demo import demo_scene, write_sample_frames
+
+pytestmark = pytest.mark.render
+
+DEMO = demo_scene(half_extent_m=60.0, cell_m=2.0)
+POSES = (Pose(-6.0, 1.5, -6.0, 0.0), Pose(-30.0, -20.0, -25.0, 60.0), Pose(15.0, 10.0, -3.0, -150.0))
+
+
+def _no_egl() -> None:
+    raise RuntimeError("eglInitialize failed (0x3001)")
+
+
+@pytest.mark.usefixtures("need_egl")
+def test_backends_agree_on_depth_ids_and_roughly_on_colour() -> None:
+    size = (128, 96)
+    with (
+        make_renderer(DEMO, "moderngl", rgb_size=size, depth_size=size) as gl,
+        make_renderer(DEMO, "embree", rgb_size=size, depth_size=size) as ray,
+    ):
+        for pose in POSES:
+            a, b = gl.render(pose), ray.render(pose)
+            for name in a.frames:
+                fa, fb = a[name], b[name]
+                assert fa.instance_id is not None and fb.instance_id is not None
+                same = fa.instance_id == fb.instance_id
+                assert same.mean() >= 0.99, (pose, name, same.mean())
+                close = np.abs(fa.depth_m - fb.depth_m)[same] <= 0.01
+                assert close.mean() >= 0.995, (pose, name, close.mean())
+                diff = np.abs(fa.rgb.astype(int) - fb.rgb.astype(int))
+                assert fa.rgb.shape == (96, 128, 3) and np.median(diff) <= 3, (pose, name)
+
+
+def test_fallback_to_embree_logs_one_line(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    monkeypatch.setattr(gl_backend, "create_gl_context", _no_egl)
+    with caplog.at_level(logging.DEBUG, logger="sim.render"):
+        renderer = make_renderer(TinyScene(flat_terrain(), ()), rgb_size=None, depth_size=(16, 16))
+    with renderer:
+        assert renderer.backend_name == "embree"
+        assert renderer.render(Pose(0.0, 0.0, -5.0, 0.0))["down"].depth_m.shape == (16, 16)
+    records = [r for r in caplog.records if r.name == "sim.render"]
+    assert len(records) == 1
+    assert "embree" in records[0].getMessage() and "eglInitialize failed" in records[0].getMessage()
+    assert records[0].levelno == logging.WARNING
+
+
+def test_explicit_moderngl_without_egl_is_an_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(gl_backend, "create_gl_context", _no_egl)
+    with pytest.raises(GLContextUnavailable, match="libegl1"):
+        make_renderer(TinyScene(flat_terrain(), ()), "moderngl", rgb_size=None, depth_size=(16, 16))
+
+
+def test_unknown_backend_is_refused() -> None:
+    with pytest.raises(ValueError, match="allowed"):
+        make_renderer(TinyScene(flat_terrain(), ()), "vulkan")
+
+
+@pytest.mark.usefixtures("need_egl")
+def test_auto_picks_moderngl_logs_one_line_and_sets_lp_num_threads(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    monkeypatch.delenv("LP_NUM_THREADS", raising=False)
+    with (
+        caplog.at_level(logging.DEBUG, logger="sim.render"),
+        make_renderer(TinyScene(flat_terrain(), ()), rgb_size=None, depth_size=(16, 16)) as renderer,
+    ):
+        assert renderer.backend_name == "moderngl"
+        assert os.environ["LP_NUM_THREADS"] == "1"
+    records = [r for r in caplog.records if r.name == "sim.render"]
+    assert len(records) == 1 and "moderngl" in records[0].getMessage()
+    monkeypatch.setenv("LP_NUM_THREADS", "2")
+    make_renderer(TinyScene(flat_terrain(), ()), "moderngl", rgb_size=None, depth_size=(8, 8)).close()
+    assert os.environ["LP_NUM_THREADS"] == "2"
+
+
+def test_rgb_sizes_and_the_depth_only_rig(backend: str) -> None:
+    scene = TinyScene(flat_terrain(up_m=1.0), ())
+    pose = Pose(0.0, 0.0, -8.0, 20.0)
+    with make_renderer(scene, backend, rgb_size=None, depth_size=(40, 30)) as renderer:
+        frame = renderer.render(pose)["front"]
+    assert frame.rgb.shape == (0, 0, 3) and frame.rgb.dtype == np.uint8
+    assert frame.rgb_intrinsics == frame.depth_intrinsics
+    assert (
+        frame.depth_m.shape == (30, 40)
+        and frame.instance_id is not None
+        and frame.instance_id.shape == (30, 40)
+    )
+    origin, dirs = frame_rays(frame)
+    t = ray_plane_up(origin, dirs, 1.0)
+    ground = t < 99.0
+    assert ground.sum() > 300 and np.median(np.abs(frame.depth_m - t)[ground]) <= 0.01
+    with make_renderer(scene, backend, rgb_size=(64, 48), depth_size=(40, 30)) as renderer:
+        views = renderer.render(pose)
+    front = views["front"]
+    assert front.rgb.shape == (48, 64, 3) and front.rgb_intrinsics.width == 64
+    sky_row, ground_row = front.rgb[2].astype(int), front.rgb[-3].astype(int)
+    assert sky_row[:, 2].mean() > sky_row[:, 0].mean(), "sky is blue at the top"
+    assert abs(ground_row.mean() - 100) < 60, "ground keeps its grey terrain colour"
+    down = views["down"]
+    assert down.rgb.shape == (48, 64, 3) and np.all(down.depth_m < 100.0)
+
+
+def test_render_after_close_is_refused(backend: str) -> None:
+    renderer = make_renderer(TinyScene(flat_terrain(), ()), backend, rgb_size=None, depth_size=(8, 8))
+    renderer.close()
+    renderer.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        renderer.render(Pose(0.0, 0.0, -5.0, 0.0))
+
+
+def test_camera_rig_renders_off_the_event_loop(backend: str) -> None:
+    renderer = make_renderer(DEMO, backend, rgb_size=(96, 96), depth_size=(96, 96))
+    sim_rig = SimCameraRig(renderer, clock_us=lambda: 42)
+    rig: CameraRig = sim_rig  # the decision stack sees only the interface
+
+    async def main() -> tuple[int, ViewSet]:
+        ticks = 0
+        done = asyncio.Event()
+
+        async def ticker() -> None:
+            nonlocal ticks
+            while not done.is_set():
+                ticks += 1
+                await asyncio.sleep(0)
+
+        async with asyncio.TaskGroup() as tg:
+            tg.create_task(ticker())
+            views = await rig.capture(POSES[0])
+            done.set()
+        return ticks, views
+
+    try:
+        ticks, views = asyncio.run(main())
+    finally:
+        sim_rig.close()
+    assert ticks > 3, "the event loop kept running while the views rendered"
+    assert set(views.frames) == {"front", "left", "right", "down"}
+    assert views.timestamp_us == 42 and views.pose == POSES[0]
+    assert all(f.timestamp_us == 42 for f in views.frames.values())
+
+
+def test_benchmark_reports_sets_per_second(monkeypatch: pytest.MonkeyPatch) -> None:
+    result = benchmark_render(DEMO, backends=("embree",), sizes=((24, 24), (32, 16)), seconds=0.05)
+    assert set(result) == {"embree"} and set(result["embree"]) == {"24x24", "32x16"}
+    assert all(v["sets_per_s"] > 0 and v["sets"] >= 1 for v in result["embree"].values())
+    depth_only = benchmark_render(DEMO, backends=("embree",), sizes=((24, 24),), seconds=0.05, rgb=False)
+    assert depth_only["embree"]["24x24"]["sets_per_s"] > 0
+    monkeypatch.setattr(gl_backend, "create_gl_context", _no_egl)
+    missing = benchmark_render(DEMO, backends=("moderngl",), sizes=((24, 24),), seconds=0.05)
+    assert "eglInitialize failed" in missing["moderngl"]["error"]
+
+
+def test_sample_frames_are_written(tmp_path: object) -> None:
+    paths = write_sample_frames(DEMO, tmp_path, "embree", size=(40, 32))  # type: ignore[arg-type]
+    assert len(paths) == 6
+    for path in paths:
+        img = cv2.imread(str(path))
+        assert img is not None and img.shape == (32, 40, 3)
