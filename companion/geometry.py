@@ -183,3 +183,44 @@ class GridMap:
             cached = self.cell_to_world(ii, jj)
             self._centers = cached
         return cached
+
+
+# Geodetic <-> local NED (PX4's map projection), for links that speak latitude and longitude.
+
+EARTH_RADIUS_M = 6371000.0
+"""PX4's CONSTANTS_RADIUS_OF_EARTH (the sphere its map projection uses)."""
+
+
+@dataclass(frozen=True, slots=True)
+class GeoPoint:
+    """A WGS-84 position; ``absolute_altitude_m`` above mean sea level."""
+
+    latitude_deg: float
+    longitude_deg: float
+    absolute_altitude_m: float = 0.0
+
+
+def global_to_local_ne(origin: GeoPoint, latitude_deg: float, longitude_deg: float) -> tuple[float, float]:
+    """(north_m, east_m) of a position relative to ``origin``: PX4's azimuthal equidistant map projection."""
+    lat0, lon0 = math.radians(origin.latitude_deg), math.radians(origin.longitude_deg)
+    lat, lon = math.radians(latitude_deg), math.radians(longitude_deg)
+    cos_dlon = math.cos(lon - lon0)
+    arg = max(-1.0, min(1.0, math.sin(lat0) * math.sin(lat) + math.cos(lat0) * math.cos(lat) * cos_dlon))
+    c = math.acos(arg)
+    k = c / math.sin(c) if abs(c) > 1e-12 else 1.0
+    north = k * (math.cos(lat0) * math.sin(lat) - math.sin(lat0) * math.cos(lat) * cos_dlon) * EARTH_RADIUS_M
+    east = k * math.cos(lat) * math.sin(lon - lon0) * EARTH_RADIUS_M
+    return north, east
+
+
+def local_ne_to_global(origin: GeoPoint, north_m: float, east_m: float) -> tuple[float, float]:
+    """(latitude_deg, longitude_deg) of a local offset from ``origin``; inverse of ``global_to_local_ne``."""
+    lat0, lon0 = math.radians(origin.latitude_deg), math.radians(origin.longitude_deg)
+    x, y = north_m / EARTH_RADIUS_M, east_m / EARTH_RADIUS_M
+    c = math.hypot(x, y)
+    if c < 1e-15:
+        return origin.latitude_deg, origin.longitude_deg
+    sin_c, cos_c = math.sin(c), math.cos(c)
+    lat = math.asin(cos_c * math.sin(lat0) + x * sin_c * math.cos(lat0) / c)
+    lon = lon0 + math.atan2(y * sin_c, c * math.cos(lat0) * cos_c - x * math.sin(lat0) * sin_c)
+    return math.degrees(lat), math.degrees(lon)

@@ -1,0 +1,645 @@
+"""The MAVSDK vehicle: the companion's link to a PX4 autopilot (hardware, PX4 SITL, or the project's SITL).
+
+Discrete actions become offboard velocity + yaw setpoints (``set_velocity_ned`` with ``VelocityNedYaw``),
+closed on telemetry from the remaining displacement until the commanded pose is reached. Around that:
+the guarded offboard entry of MAVSDK-Python's ``examples/offboard_velocity_body.py`` (on failure disarm
+or hold, and abort), flight-mode watching that notices autopilot failsafes, crash reports from STATUSTEXT,
+and the app's own setpoint staleness watchdog (MAVSDK re-sends the last setpoint every 50 ms, so the
+autopilot's offboard-loss failsafe never sees a hung planner).
+
+Lifecycle::
+
+    vehicle = MavsdkVehicle(MavsdkVehicleConfig(), steps)
+    async with vehicle.session("udpin://0.0.0.0:14540", timeout_s=20):   # connect + telemetry watchers
+        await vehicle.wait_ready()
+        await vehicle.arm_and_takeoff(10.0)
+        await vehicle.start_offboard()
+        result = await vehicle.execute(Action.FORWARD)
+        await vehicle.land()
+
+A supervisor with its own TaskGroup can instead call ``connect()``, run ``monitor()`` as one of its tasks,
+and ``close()`` at the end. Every await that talks to MAVSDK has a timeout.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import functools
+import logging
+import math
+import time
+from collections.abc import AsyncIterator, Awaitable, Callable
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+from mavsdk import LogLevel, log_subscribe
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk, MavsdkError
+from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.geofence import FenceType, GeofenceAsync, GeofenceData, Point, Polygon
+from mavsdk.asyncio.plugins.offboard import OffboardAsync, VelocityNedYaw
+from mavsdk.asyncio.plugins.param import ParamAsync
+from mavsdk.asyncio.plugins.telemetry import FlightMode, LandedState, TelemetryAsync
+from pydantic import Field
+
+from companion.configbase import StrictModel
+from companion.geometry import GeoPoint, local_ne_to_global
+from companion.types import Action, ActionSteps, Pose, commanded_pose, wrap_deg
+from companion.vehicle.base import ActionResult, VehicleState
+
+# --------------------------------------------------------------------------------------------------
+# The vehicle
+# --------------------------------------------------------------------------------------------------
+
+log = logging.getLogger("companion.vehicle.mavsdk")
+T = TypeVar("T")
+
+
+class MavsdkVehicleConfig(StrictModel):
+    """Link, timeouts and the discrete-move controller of ``MavsdkVehicle`` (wall-clock seconds)."""
+
+    connection_url: str = "udpin://0.0.0.0:14540"
+    """MAVSDK connection string (``udpin://`` listens; ``serial:///dev/ttyACM0:921600``)."""
+    connect_timeout_s: float = Field(20.0, gt=0)
+    """Time for the first autopilot heartbeat."""
+    command_timeout_s: float = Field(8.0, gt=0)
+    """Any single MAVSDK call (MAVSDK retries a command for up to ~2 s per attempt on its own)."""
+    ready_timeout_s: float = Field(30.0, gt=0)
+    """Health, home and position must be good within this."""
+    takeoff_timeout_s: float = Field(60.0, gt=0)
+    takeoff_altitude_tolerance_m: float = Field(0.2, gt=0)
+    """Take-off is done within this of the requested altitude."""
+    land_timeout_s: float = Field(120.0, gt=0)
+    mode_change_timeout_s: float = Field(5.0, gt=0)
+    """A requested flight mode must show in the heartbeat within this."""
+    action_timeout_s: float = Field(40.0, gt=0)
+    """A discrete action that has not arrived by then ends as not completed."""
+    telemetry_timeout_s: float = Field(2.0, gt=0)
+    """No position update for this long counts as a lost link."""
+    telemetry_rate_hz: float = Field(50.0, gt=0)
+    """Requested rate of position, velocity and attitude telemetry."""
+    position_gain_1_s: float = Field(1.2, gt=0)
+    """Velocity command per metre of remaining displacement (the linear tail of the approach)."""
+    max_horizontal_speed_m_s: float = Field(3.0, gt=0)
+    max_vertical_speed_m_s: float = Field(1.5, gt=0)
+    horizontal_decel_m_s2: float = Field(1.5, gt=0)
+    """Braking the approach profile allows: v <= sqrt(2 a d) (keeps the autopilot's lag from overshooting)."""
+    vertical_decel_m_s2: float = Field(1.0, gt=0)
+    arrival_tolerance_m: float = Field(0.01, gt=0)
+    """An action has arrived within this 3-D distance of its commanded position ..."""
+    arrival_speed_m_s: float = Field(0.05, gt=0)
+    """... while moving slower than this ..."""
+    arrival_yaw_tolerance_deg: float = Field(0.5, gt=0)
+    """... and within this of its commanded heading ..."""
+    arrival_updates: int = Field(3, ge=1)
+    """... for this many consecutive telemetry updates."""
+    distance_sensor_max_age_s: float = Field(0.5, gt=0)
+    """A rangefinder reading older than this is ignored for the height above ground."""
+    watchdog_timeout_s: float = Field(30.0, gt=0)
+    """No fresh setpoint decision for this long while in offboard: command hold."""
+    watchdog_period_s: float = Field(0.5, gt=0)
+    crash_text_prefix: str = "CRASH"
+    """STATUSTEXT prefix by which the autopilot reports a crash (the project's SITL uses it)."""
+    mavsdk_log_level: int = logging.WARNING
+    """MAVSDK's own log lines go to Python logging (logger ``mavsdk``) from this level up."""
+
+
+class VehicleError(RuntimeError):
+    """A vehicle operation failed; the message says which and why."""
+
+
+def route_mavsdk_logs(level: int = logging.INFO) -> None:
+    """Send MAVSDK's C++ log lines to Python logging (logger ``mavsdk``) instead of stdout."""
+    mavsdk_log = logging.getLogger("mavsdk")
+    levels = {
+        LogLevel.DEBUG: logging.DEBUG,
+        LogLevel.INFO: logging.INFO,
+        LogLevel.WARN: logging.WARNING,
+        LogLevel.ERROR: logging.ERROR,
+    }
+
+    def handler(lvl: LogLevel, message: str, _file: str | None, _line: int) -> bool:
+        py_level = levels.get(lvl, logging.INFO)
+        if py_level >= level:
+            mavsdk_log.log(py_level, "%s", message)
+        return True
+
+    log_subscribe(handler)
+
+
+@dataclass(slots=True)
+class _Telemetry:
+    """The latest value of each watched stream (written by ``monitor()``)."""
+
+    north_m: float = math.nan
+    east_m: float = math.nan
+    down_m: float = math.nan
+    v_north_m_s: float = 0.0
+    v_east_m_s: float = 0.0
+    v_down_m_s: float = 0.0
+    yaw_deg: float = math.nan
+    attitude_timestamp_us: int = 0
+    position_time_s: float = -math.inf
+    distance_m: float = math.nan
+    distance_max_m: float = math.nan
+    distance_time_s: float = -math.inf
+    armed: bool = False
+    in_air: bool = False
+    landed_state: LandedState = LandedState.UNKNOWN
+    flight_mode: FlightMode = FlightMode.UNKNOWN
+    health_ok: bool = False
+    home: GeoPoint | None = None
+
+
+class MavsdkVehicle:
+    """A PX4 vehicle through MAVSDK, implementing ``companion.vehicle.base.Vehicle``.
+
+    Attributes the supervisor reads: ``failsafe`` (set when the autopilot leaves offboard on its own;
+    ``failsafe_mode`` says for which mode), ``crashed`` (a crash report arrived), ``watchdog_tripped``
+    (the staleness watchdog commanded hold), ``flight_mode``.
+    """
+
+    def __init__(self, config: MavsdkVehicleConfig | None = None, steps: ActionSteps | None = None) -> None:
+        self.config = config or MavsdkVehicleConfig()
+        self.steps = steps or ActionSteps()
+        self.failsafe = asyncio.Event()
+        self.failsafe_mode: str | None = None
+        self.crashed = asyncio.Event()
+        self.crash_text: str | None = None
+        self.watchdog_tripped = asyncio.Event()
+        self.status_texts: list[str] = []
+        self._t = _Telemetry()
+        self._mavsdk: Mavsdk | None = None
+        self._plugins: tuple[ActionAsync, TelemetryAsync, OffboardAsync, GeofenceAsync, ParamAsync] | None = (
+            None
+        )
+        self._monitoring = False
+        self._monitor_ready = asyncio.Event()
+        self._position_event = asyncio.Event()
+        self._update_event = asyncio.Event()
+        self._expect_offboard = False
+        self._seen_offboard = False
+        self._executing = False
+        self._last_decision_s = time.monotonic()
+
+    # ------------------------------------------------------------------ plumbing
+
+    async def _call(self, what: str, make: Callable[[], Awaitable[T]], timeout_s: float | None = None) -> T:
+        limit = timeout_s if timeout_s is not None else self.config.command_timeout_s
+        try:
+            async with asyncio.timeout(limit):
+                return await make()
+        except TimeoutError:
+            raise VehicleError(f"{what}: no answer within {limit:.1f} s") from None
+        except MavsdkError as err:
+            raise VehicleError(f"{what}: {err}") from err
+
+    def _need(self) -> tuple[ActionAsync, TelemetryAsync, OffboardAsync, GeofenceAsync, ParamAsync]:
+        if self._plugins is None:
+            raise VehicleError("not connected: call connect() (or use session()) first")
+        return self._plugins
+
+    def _need_monitor(self) -> None:
+        self._need()
+        if not self._monitoring:
+            raise VehicleError("telemetry is not watched: run monitor() (session() does) first")
+
+    @property
+    def flight_mode(self) -> str:
+        return self._t.flight_mode.name
+
+    @property
+    def armed(self) -> bool:
+        return self._t.armed
+
+    @property
+    def home(self) -> GeoPoint | None:
+        return self._t.home
+
+    # ------------------------------------------------------------------ connection
+
+    async def connect(self, url: str | None = None, timeout_s: float | None = None) -> None:
+        """Listen on ``url`` and wait for the first autopilot."""
+        url = url or self.config.connection_url
+        limit = timeout_s if timeout_s is not None else self.config.connect_timeout_s
+        route_mavsdk_logs(self.config.mavsdk_log_level)
+        self._mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER))
+        mav = self._mavsdk
+        await self._call(f"add connection {url}", lambda: mav.add_any_connection(url))
+        system = await self._call(
+            "wait for an autopilot", lambda: mav.first_autopilot(timeout_s=limit), timeout_s=limit + 1.0
+        )
+        if system is None:
+            await self.close()
+            raise VehicleError(f"no autopilot heartbeat on {url} within {limit:.0f} s")
+        self._plugins = (
+            ActionAsync(system),
+            TelemetryAsync(system),
+            OffboardAsync(system),
+            GeofenceAsync(system),
+            ParamAsync(system),
+        )
+        log.info("connected to an autopilot on %s", url)
+
+    async def close(self) -> None:
+        """Drop the link (the autopilot's own failsafes take over if it was flying offboard)."""
+        self._plugins = None
+        if self._mavsdk is not None:
+            self._mavsdk.destroy()
+            self._mavsdk = None
+
+    @contextlib.asynccontextmanager
+    async def session(
+        self, url: str | None = None, timeout_s: float | None = None
+    ) -> AsyncIterator[MavsdkVehicle]:
+        """Connect, watch telemetry for the body of the ``async with``, then close."""
+        await self.connect(url, timeout_s)
+        try:
+            async with asyncio.TaskGroup() as tg:
+                watcher = tg.create_task(self.monitor())
+                try:
+                    async with asyncio.timeout(self.config.command_timeout_s):
+                        await self._monitor_ready.wait()
+                    yield self
+                finally:
+                    watcher.cancel()
+        finally:
+            await self.close()
+
+    # ------------------------------------------------------------------ telemetry watchers
+
+    async def monitor(self) -> None:
+        """Watch every telemetry stream the vehicle needs (one coroutine each) and run the watchdog."""
+        _, tel, _, _, _ = self._need()
+        rate = self.config.telemetry_rate_hz
+        for what, setter in (
+            ("position rate", tel.set_rate_position_velocity_ned),
+            ("attitude rate", tel.set_rate_attitude_euler),
+        ):
+            try:
+                await self._call(what, functools.partial(setter, rate))
+            except VehicleError as err:  # an autopilot may refuse rates; its defaults still work
+                log.warning("%s", err)
+        # Subscriptions do not replay the last value: seed from the getters first.
+        self._on_flight_mode(await self._call("flight mode", tel.flight_mode))
+        self._t.armed = bool(await self._call("armed", tel.armed))
+        self._monitoring = True
+        self._monitor_ready.set()
+        try:
+            async with asyncio.TaskGroup() as tg:
+                tg.create_task(self._watch(tel.subscribe_position_velocity_ned(), self._on_position_velocity))
+                tg.create_task(self._watch(tel.subscribe_attitude_euler(), self._on_attitude))
+                tg.create_task(self._watch(tel.subscribe_flight_mode(), self._on_flight_mode))
+                tg.create_task(self._watch(tel.subscribe_armed(), self._on_armed))
+                tg.create_task(self._watch(tel.subscribe_in_air(), self._on_in_air))
+                tg.create_task(self._watch(tel.subscribe_landed_state(), self._on_landed_state))
+                tg.create_task(self._watch(tel.subscribe_health(), self._on_health))
+                tg.create_task(self._watch(tel.subscribe_home(), self._on_home))
+                tg.create_task(self._watch(tel.subscribe_distance_sensor(), self._on_distance))
+                tg.create_task(self._watch(tel.subscribe_status_text(), self._on_status_text))
+                tg.create_task(self._watchdog())
+        finally:
+            self._monitoring = False
+            self._monitor_ready.clear()
+
+    async def _watch(self, stream: AsyncIterator[Any], handler: Callable[[Any], None]) -> None:
+        async for value in stream:
+            handler(value)
+            event, self._update_event = self._update_event, asyncio.Event()
+            event.set()
+
+    async def _next_update(self) -> None:
+        """Wait for the next telemetry update of any stream (or a short while, for predicates on time)."""
+        with contextlib.suppress(TimeoutError):
+            async with asyncio.timeout(self.config.telemetry_timeout_s):
+                await self._update_event.wait()
+
+    def _on_position_velocity(self, pv: Any) -> None:
+        t = self._t
+        t.north_m, t.east_m, t.down_m = pv.position.north_m, pv.position.east_m, pv.position.down_m
+        t.v_north_m_s, t.v_east_m_s, t.v_down_m_s = (
+            pv.velocity.north_m_s,
+            pv.velocity.east_m_s,
+            pv.velocity.down_m_s,
+        )
+        t.position_time_s = time.monotonic()
+        event, self._position_event = self._position_event, asyncio.Event()
+        event.set()
+
+    def _on_attitude(self, euler: Any) -> None:
+        self._t.yaw_deg = wrap_deg(euler.yaw_deg)
+        self._t.attitude_timestamp_us = int(euler.timestamp_us)
+
+    def _on_flight_mode(self, mode: FlightMode) -> None:
+        previous, self._t.flight_mode = self._t.flight_mode, mode
+        if mode == FlightMode.OFFBOARD:
+            self._seen_offboard = True
+        elif self._expect_offboard and self._seen_offboard and previous == FlightMode.OFFBOARD:
+            # The autopilot left offboard without being asked: a failsafe (offboard loss, geofence, ...).
+            self._expect_offboard = False
+            self.failsafe_mode = mode.name
+            log.warning("autopilot left offboard for %s (failsafe)", mode.name)
+            self.failsafe.set()
+
+    def _on_armed(self, armed: bool) -> None:
+        self._t.armed = bool(armed)
+
+    def _on_in_air(self, in_air: bool) -> None:
+        self._t.in_air = bool(in_air)
+
+    def _on_landed_state(self, state: LandedState) -> None:
+        self._t.landed_state = state
+
+    def _on_health(self, h: Any) -> None:
+        self._t.health_ok = bool(
+            h.is_global_position_ok and h.is_local_position_ok and h.is_home_position_ok and h.is_armable
+        )
+
+    def _on_home(self, home: Any) -> None:
+        self._t.home = GeoPoint(home.latitude_deg, home.longitude_deg, home.absolute_altitude_m)
+
+    def _on_distance(self, d: Any) -> None:
+        t = self._t
+        t.distance_m, t.distance_max_m, t.distance_time_s = (
+            d.current_distance_m,
+            d.maximum_distance_m,
+            time.monotonic(),
+        )
+
+    def _on_status_text(self, text: Any) -> None:
+        self.status_texts.append(text.text)
+        if text.text.startswith(self.config.crash_text_prefix):
+            self.crash_text = text.text
+            log.error("autopilot reports: %s", text.text)
+            self.crashed.set()
+
+    async def _watchdog(self) -> None:
+        """The app's own setpoint staleness watchdog: no fresh decision in time while offboard -> hold."""
+        cfg = self.config
+        while True:
+            await asyncio.sleep(cfg.watchdog_period_s)
+            stale_s = time.monotonic() - self._last_decision_s
+            if self._expect_offboard and not self._executing and stale_s > cfg.watchdog_timeout_s:
+                log.warning("no setpoint decision for %.1f s: holding", stale_s)
+                self.watchdog_tripped.set()
+                try:
+                    await self.hold()
+                except VehicleError as err:
+                    log.error("watchdog hold failed: %s", err)
+
+    def note_decision(self) -> None:
+        """Tell the staleness watchdog that the decision loop is alive (``execute`` does this itself)."""
+        self._last_decision_s = time.monotonic()
+
+    async def _next_position(self) -> bool:
+        """Wait for the next position update; False when none comes within the telemetry timeout."""
+        try:
+            async with asyncio.timeout(self.config.telemetry_timeout_s):
+                await self._position_event.wait()
+        except TimeoutError:
+            return False
+        return True
+
+    # ------------------------------------------------------------------ state
+
+    def pose(self) -> Pose:
+        """The latest telemetry pose (local NED at home, heading in degrees)."""
+        t = self._t
+        if math.isnan(t.north_m) or math.isnan(t.yaw_deg):
+            raise VehicleError("no position/attitude telemetry yet")
+        return Pose(t.north_m, t.east_m, t.down_m, t.yaw_deg)
+
+    @property
+    def collided(self) -> bool:
+        return self.crashed.is_set()
+
+    async def state(self) -> VehicleState:
+        """Pose from telemetry; ``timestamp_us`` is the autopilot's clock (time since boot) of the attitude;
+        height above ground from a fresh downward rangefinder, else the height above home."""
+        self._need_monitor()
+        t = self._t
+        fresh = time.monotonic() - t.distance_time_s <= self.config.distance_sensor_max_age_s
+        in_range = fresh and math.isfinite(t.distance_m) and t.distance_m < t.distance_max_m
+        return VehicleState(
+            pose=self.pose(),
+            timestamp_us=t.attitude_timestamp_us,
+            altitude_agl_m=t.distance_m if in_range else -t.down_m,
+            armed=t.armed,
+            flight_mode=t.flight_mode.name,
+            collided=self.collided,
+        )
+
+    async def wait_ready(self, timeout_s: float | None = None) -> None:
+        """Health (position, home, armable), home and a position fix, or VehicleError."""
+        self._need_monitor()
+        limit = timeout_s if timeout_s is not None else self.config.ready_timeout_s
+        t = self._t
+        try:
+            async with asyncio.timeout(limit):
+                while not (
+                    t.health_ok
+                    and t.home is not None
+                    and math.isfinite(t.north_m)
+                    and math.isfinite(t.yaw_deg)
+                ):
+                    await self._next_update()
+        except TimeoutError:
+            raise VehicleError(
+                f"vehicle not ready within {limit:.0f} s (health ok {t.health_ok}, "
+                f"home {t.home is not None}, position {math.isfinite(t.north_m)})"
+            ) from None
+
+    async def wait_for(self, what: str, predicate: Callable[[], bool], timeout_s: float) -> None:
+        """Wait (on telemetry updates) until ``predicate()``; VehicleError on timeout or crash."""
+        try:
+            async with asyncio.timeout(timeout_s):
+                while not predicate():
+                    if self.crashed.is_set():
+                        raise VehicleError(f"{what}: {self.crash_text}")
+                    await self._next_update()
+        except TimeoutError:
+            raise VehicleError(f"{what}: not within {timeout_s:.0f} s (mode {self.flight_mode})") from None
+
+    # ------------------------------------------------------------------ parameters and geofence
+
+    async def set_parameter(self, name: str, value: int | float) -> None:
+        """Write an autopilot parameter (an int value writes an INT32 parameter)."""
+        _, _, _, _, param = self._need()
+        if isinstance(value, int):
+            await self._call(f"set {name}", lambda: param.set_param_int(name, value))
+        else:
+            await self._call(f"set {name}", lambda: param.set_param_float(name, value))
+
+    async def get_parameter(self, name: str, integer: bool = False) -> int | float:
+        _, _, _, _, param = self._need()
+        if integer:
+            return int(await self._call(f"get {name}", lambda: param.get_param_int(name)))
+        return float(await self._call(f"get {name}", lambda: param.get_param_float(name)))
+
+    async def upload_geofence(
+        self, vertices_ne: list[tuple[float, float]], home: GeoPoint | None = None
+    ) -> None:
+        """Upload one inclusion polygon given in local (north_m, east_m) around ``home`` (default: the
+        vehicle's home position)."""
+        _, _, _, geofence, _ = self._need()
+        origin = home or self._t.home
+        if origin is None:
+            raise VehicleError("upload geofence: no home position yet (call wait_ready first)")
+        if len(vertices_ne) < 3:
+            raise VehicleError(f"upload geofence: a polygon needs 3 or more vertices, got {len(vertices_ne)}")
+        points = [Point(*local_ne_to_global(origin, n, e)) for n, e in vertices_ne]
+        data = GeofenceData(polygons=[Polygon(points, FenceType.INCLUSION)])
+        await self._call("upload geofence", lambda: geofence.upload_geofence(data))
+
+    # ------------------------------------------------------------------ flight
+
+    async def arm_and_takeoff(self, altitude_m: float) -> None:
+        """Arm and climb to ``altitude_m`` above home; on failure disarm (if on the ground) and raise."""
+        self._need_monitor()
+        action, *_ = self._need()
+        cfg = self.config
+        try:
+            await self._call("set take-off altitude", lambda: action.set_takeoff_altitude(altitude_m))
+            await self._call("arm", action.arm)
+            await self._call("take off", action.takeoff)
+            await self.wait_for(
+                "take-off",
+                lambda: -self._t.down_m >= altitude_m - cfg.takeoff_altitude_tolerance_m,
+                cfg.takeoff_timeout_s,
+            )
+        except VehicleError:
+            if not self._t.in_air:
+                with contextlib.suppress(VehicleError):
+                    await self._call("disarm", action.disarm)
+            raise
+
+    async def _send_velocity(self, v_north: float, v_east: float, v_down: float, yaw_deg: float) -> None:
+        _, _, offboard, _, _ = self._need()
+        setpoint = VelocityNedYaw(v_north, v_east, v_down, yaw_deg)
+        await self._call("velocity setpoint", lambda: offboard.set_velocity_ned(setpoint))
+
+    async def start_offboard(self) -> None:
+        """Initial setpoint (stay, keep heading), then offboard; on failure disarm on the ground or hold in
+        the air, and raise. Clears a previous failsafe or watchdog trip."""
+        self._need_monitor()
+        action, _, offboard, _, _ = self._need()
+        pose = self.pose()
+        try:
+            await self._send_velocity(0.0, 0.0, 0.0, pose.yaw_deg)
+            await self._call("start offboard", offboard.start)
+            await self.wait_for(
+                "offboard",
+                lambda: self._t.flight_mode == FlightMode.OFFBOARD,
+                self.config.mode_change_timeout_s,
+            )
+        except VehicleError:
+            with contextlib.suppress(VehicleError):
+                if self._t.in_air:
+                    await self._call("hold", action.hold)
+                else:
+                    await self._call("disarm", action.disarm)
+            raise
+        self._seen_offboard = True
+        self._expect_offboard = True
+        self.failsafe.clear()
+        self.failsafe_mode = None
+        self.watchdog_tripped.clear()
+        self.note_decision()
+
+    async def hold(self) -> None:
+        """Leave offboard for the autopilot's Hold mode (the next ``execute`` re-enters offboard)."""
+        action, *_ = self._need()
+        self._expect_offboard = False
+        await self._call("hold", action.hold)
+
+    async def land(self) -> None:
+        """Land where we are and wait until on the ground."""
+        action, *_ = self._need()
+        self._expect_offboard = False
+        await self._call("land", action.land)
+        if self._monitoring:
+            await self.wait_for(
+                "landing", lambda: self._t.landed_state == LandedState.ON_GROUND, self.config.land_timeout_s
+            )
+
+    async def return_to_launch(self) -> None:
+        action, *_ = self._need()
+        self._expect_offboard = False
+        await self._call("return to launch", action.return_to_launch)
+
+    def _velocity_toward(self, target: Pose) -> tuple[float, float, float]:
+        """Approach profile along each axis group: v = min(v_max, k d, sqrt(2 a d)) towards the target."""
+        cfg, t = self.config, self._t
+        dn, de, dd = target.north_m - t.north_m, target.east_m - t.east_m, target.down_m - t.down_m
+        dh = math.hypot(dn, de)
+        k = cfg.position_gain_1_s
+        vh = min(cfg.max_horizontal_speed_m_s, k * dh, math.sqrt(2.0 * cfg.horizontal_decel_m_s2 * dh))
+        vn, ve = (dn / dh * vh, de / dh * vh) if dh > 1e-6 else (0.0, 0.0)
+        vv = min(cfg.max_vertical_speed_m_s, k * abs(dd), math.sqrt(2.0 * cfg.vertical_decel_m_s2 * abs(dd)))
+        return vn, ve, math.copysign(vv, dd)
+
+    async def _fly_to(self, target: Pose) -> tuple[bool, str]:
+        """Close the loop on telemetry until ``target`` is reached; (completed, note)."""
+        cfg, t = self.config, self._t
+        deadline = time.monotonic() + cfg.action_timeout_s
+        settled = 0
+        while True:
+            if self.crashed.is_set():
+                return False, f"crash: {self.crash_text}"
+            if self.failsafe.is_set():
+                return False, f"failsafe: autopilot switched to {self.failsafe_mode}"
+            if time.monotonic() > deadline:
+                return False, f"not arrived within {cfg.action_timeout_s:.0f} s"
+            here = self.pose()
+            distance = here.distance_to(target.north_m, target.east_m, target.down_m)
+            speed = math.sqrt(t.v_north_m_s**2 + t.v_east_m_s**2 + t.v_down_m_s**2)
+            yaw_error = abs(wrap_deg(target.yaw_deg - here.yaw_deg))
+            arrived = (
+                distance <= cfg.arrival_tolerance_m
+                and speed <= cfg.arrival_speed_m_s
+                and yaw_error <= cfg.arrival_yaw_tolerance_deg
+            )
+            settled = settled + 1 if arrived else 0
+            if settled >= cfg.arrival_updates:
+                await self._send_velocity(0.0, 0.0, 0.0, target.yaw_deg)
+                return True, ""
+            await self._send_velocity(*self._velocity_toward(target), target.yaw_deg)
+            if not await self._next_position():
+                return False, f"no telemetry for {cfg.telemetry_timeout_s:.1f} s"
+
+    async def execute(self, action: Action) -> ActionResult:
+        """Fly one discrete action and report commanded against achieved.
+
+        Re-enters offboard after our own hold (watchdog); after an autopilot failsafe or a crash it does
+        not fly and reports ``completed=False`` (the supervisor decides: ``start_offboard()`` resumes).
+        """
+        self._need_monitor()
+        self.note_decision()
+        started = time.monotonic()
+        start = self.pose()
+        target = commanded_pose(start, action, self.steps)
+
+        def result(completed: bool, note: str) -> ActionResult:
+            achieved = self.pose()
+            return ActionResult(
+                action, target, achieved, time.monotonic() - started, self.collided, completed, note
+            )
+
+        if self.crashed.is_set():
+            return result(False, f"crash: {self.crash_text}")
+        if self.failsafe.is_set():
+            return result(False, f"failsafe: autopilot switched to {self.failsafe_mode}")
+        if not self._t.armed:
+            return result(False, "not armed")
+        if not self._expect_offboard:
+            await self.start_offboard()
+        if action is Action.STOP:
+            await self._send_velocity(0.0, 0.0, 0.0, start.yaw_deg)
+            return result(True, "")
+        self._executing = True
+        try:
+            completed, note = await self._fly_to(target)
+        finally:
+            self._executing = False
+            self.note_decision()
+        return result(completed, note)

@@ -1,0 +1,78 @@
+"""``python -m sim.autopilot``: the SITL autopilot, a JSBSim quadrotor behind a PX4-like MAVLink interface."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+from sim.autopilot.config import AutopilotConfig
+from sim.autopilot.server import SitlAutopilot, install_signal_handlers
+
+
+def parse_args(argv: list[str] | None = None) -> AutopilotConfig:
+    d = AutopilotConfig()
+    ap = argparse.ArgumentParser(prog="python -m sim.autopilot", description=__doc__)
+    ap.add_argument("--airframe", default=d.airframe, help="airframes/<name>.yaml (aerobelief_quad, F450)")
+    ap.add_argument("--sysid", type=int, default=d.sysid, help="MAVLink system id")
+    ap.add_argument(
+        "--mavlink-port", type=int, default=d.mavlink_port, help="API/offboard client port (MAVSDK)"
+    )
+    ap.add_argument("--mavlink-host", default=d.mavlink_host)
+    ap.add_argument("--local-port", type=int, default=d.local_port, help="our end of the API link (0 = any)")
+    ap.add_argument(
+        "--gcs-port", type=int, default=d.gcs_port, help="ground-station port; 0 disables the link"
+    )
+    ap.add_argument("--gcs-host", default=d.gcs_host)
+    ap.add_argument("--speed", type=float, default=d.speed, help="physics speed-up over wall time (<= 5)")
+    ap.add_argument("--home-lat", type=float, default=d.fdm.origin_lat_deg, help="home latitude (deg)")
+    ap.add_argument("--home-lon", type=float, default=d.fdm.origin_lon_deg, help="home longitude (deg)")
+    ap.add_argument("--home-alt", type=float, default=d.fdm.origin_alt_m, help="home altitude AMSL (m)")
+    ap.add_argument("--tlog", type=Path, default=None, help="write all MAVLink traffic to this .tlog")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="override a parameter")
+    ap.add_argument("-v", "--verbose", action="store_true")
+    a = ap.parse_args(argv)
+    params = d.params.model_dump()
+    for item in a.param:
+        name, sep, value = item.partition("=")
+        if not sep or name not in params:
+            ap.error(f"--param {item!r}: expected NAME=VALUE with NAME one of {', '.join(params)}")
+        params[name] = int(value) if isinstance(params[name], int) else float(value)
+    logging.basicConfig(
+        level=logging.DEBUG if a.verbose else logging.INFO,
+        format="%(asctime)s sitl[%(process)d] %(message)s",
+        stream=sys.stderr,
+    )
+    return AutopilotConfig.model_validate(
+        {
+            **d.model_dump(),
+            "airframe": a.airframe,
+            "sysid": a.sysid,
+            "mavlink_port": a.mavlink_port,
+            "mavlink_host": a.mavlink_host,
+            "local_port": a.local_port,
+            "gcs_port": a.gcs_port or None,
+            "gcs_host": a.gcs_host,
+            "speed": a.speed,
+            "fdm": {
+                **d.fdm.model_dump(),
+                "origin_lat_deg": a.home_lat,
+                "origin_lon_deg": a.home_lon,
+                "origin_alt_m": a.home_alt,
+            },
+            "tlog": a.tlog,
+            "params": params,
+        }
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    autopilot = SitlAutopilot(parse_args(argv))
+    install_signal_handlers(autopilot)
+    autopilot.run()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
