@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink
 
-from companion.vehicle.mavsdk_vehicle import GeoPoint, global_to_local_ne, local_ne_to_global
+from companion.geometry import GeoPoint, global_to_local_ne, local_ne_to_global
 from sim.autopilot.config import AutopilotConfig, Px4Params
 from sim.autopilot.control import Mixer
 from sim.autopilot.flight import FlightMode, mode_from_px4, px4_custom_mode

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from companion.vehicle.mavsdk_vehicle import GeoPoint
+from companion.geometry import GeoPoint
 from sim.autopilot.config import AutopilotConfig
 from sim.autopilot.control import Setpoint
 from sim.autopilot.flight import FlightCore, FlightMode
