@@ -1,0 +1,93 @@
+"""F^d and F^h from rendered depth views: extent, range and occlusion."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from companion.coverage.config import FootprintConfig
+from companion.coverage.footprint import Footprint, footprints
+from companion.geometry import GridMap
+from companion.testing import Box, render_viewset
+from companion.types import Pose, ViewSet
+
+CFG = FootprintConfig()
+GRID = GridMap(-60.0, -60.0, 0.5, 240, 240)
+
+
+def _masks(views: ViewSet) -> tuple[np.ndarray, np.ndarray]:
+    f_down, f_horizontal = footprints(views, CFG)
+    return f_down.rasterise(GRID), f_horizontal.rasterise(GRID)
+
+
+def _at(mask: np.ndarray, north_m: float, east_m: float) -> bool:
+    i, j = GRID.world_to_cell(north_m, east_m)
+    return bool(mask[i, j])
+
+
+def _only(views: ViewSet, *names: str) -> ViewSet:
+    return ViewSet(views.pose, {n: views.frames[n] for n in names}, views.timestamp_us)
+
+
+def test_downward_footprint_is_the_ground_square_under_a_90_degree_camera() -> None:
+    altitude_m = 12.0
+    mask_d, _ = _masks(render_viewset(Pose(3.0, -4.0, -altitude_m, 20.0), size=128))
+    area_m2 = mask_d.sum() * GRID.resolution_m**2
+    # Rotated by the yaw, the square keeps its area (2 h)^2.
+    assert area_m2 == pytest.approx((2 * altitude_m) ** 2, rel=0.08)
+    assert _at(mask_d, 3.0, -4.0)
+    assert not _at(mask_d, 3.0 + altitude_m + 3.0, -4.0)
+
+
+def test_horizontal_footprint_spans_from_the_lower_edge_of_view_to_the_range_cap() -> None:
+    altitude_m = 10.0
+    _, mask_h = _masks(_only(render_viewset(Pose(0.0, 0.0, -altitude_m, 0.0), size=128), "front"))
+    assert _at(mask_h, 20.0, 0.0)
+    assert _at(mask_h, CFG.horizontal_range_m - 1.0, 0.0)
+    assert not _at(mask_h, CFG.horizontal_range_m + 2.0, 0.0)
+    assert not _at(mask_h, altitude_m - 2.0, 0.0)  # under the lower edge of the front view
+    assert not _at(mask_h, -20.0, 0.0)  # behind the camera
+    assert not _at(mask_h, 20.0, 25.0)  # outside the 90 degree field of view
+
+
+def test_nothing_is_seen_behind_a_tall_occluder() -> None:
+    wall = Box(15.0, 0.0, 1.0, 6.0, 0.0, 30.0)
+    _, mask_h = _masks(_only(render_viewset(Pose(0.0, 0.0, -10.0, 0.0), [wall], size=128), "front"))
+    for north_m in (18.0, 22.0, 28.0):
+        assert not _at(mask_h, north_m, 0.0)
+    assert _at(mask_h, 12.0, 0.0)  # in front of the wall
+    assert _at(mask_h, 25.0, 15.0)  # beside it, line of sight clear
+
+
+def test_ground_beyond_a_low_obstacle_is_seen_but_not_its_shadow() -> None:
+    # Camera 12 m up, obstacle top 4 m at 10-12 m: the shadow ends at 12 * 12 / 8 = 18 m.
+    low = Box(11.0, 0.0, 1.0, 6.0, 0.0, 4.0)
+    _, mask_h = _masks(_only(render_viewset(Pose(0.0, 0.0, -12.0, 0.0), [low], size=256), "front"))
+    assert not _at(mask_h, 14.0, 0.0)
+    assert not _at(mask_h, 16.5, 0.0)
+    assert _at(mask_h, 24.0, 0.0)
+
+
+def test_downward_shadow_of_a_tall_box_is_cut_out() -> None:
+    # Camera 20 m up, box top 10 m with its far face at north 9: ground up to 18 m is hidden.
+    tower = Box(8.0, 0.0, 1.0, 3.0, 0.0, 10.0)
+    mask_d, _ = _masks(_only(render_viewset(Pose(0.0, 0.0, -20.0, 0.0), [tower], size=256), "down"))
+    assert not _at(mask_d, 13.0, 0.0)
+    assert not _at(mask_d, 16.0, 0.0)
+    assert _at(mask_d, -13.0, 0.0)  # same distance on the open side
+    assert _at(mask_d, 13.0, 10.0)  # beside the shadow
+
+
+def test_missing_views_give_empty_footprints() -> None:
+    views = render_viewset(Pose(0.0, 0.0, -10.0, 0.0), size=32)
+    f_down, f_horizontal = footprints(ViewSet(views.pose, {}, 0), CFG)
+    assert f_down.bounds() is None and f_horizontal.bounds() is None
+    f_down, f_horizontal = footprints(_only(views, "front"), CFG)
+    assert f_down.bounds() is None and f_horizontal.bounds() is not None
+
+
+def test_box_footprint_rasterises_to_its_cells() -> None:
+    mask = Footprint.box(0.0, 10.0, -5.0, 5.0).rasterise(GRID)
+    # Boundary cells count (OpenCV fills inclusively): at most one extra row and column.
+    assert 20 * 20 <= mask.sum() <= 21 * 21
+    assert _at(mask, 5.0, 0.0) and not _at(mask, 12.0, 0.0)
