@@ -6,7 +6,10 @@ that leaves the geofence or the altitude band or sweeps through a depth return. 
 1. **Stop verification.** A stop passes only with a current qualified, stop-ready, target-specific
    observation *and* a metric range to the claimed target (depth at the claimed image point / box,
    else the evidence hotspot), corrected for the target's size, inside the success radius minus a
-   margin. A rejected stop becomes an approach motion toward the claim, never a no-op.
+   margin; with a target cue the observation must meet the cue's core verification cues, and the
+   claimed world point must be corroborated by claims from other recent steps (a one-view
+   hallucination or a passing confuser cannot stop the episode). A rejected stop becomes an
+   approach motion toward the claim, never a no-op.
 2. **Recovery.** Repeated fence refusals, low net progress or an A,B,A,B oscillation of opposite
    actions start a recovery mode that keeps corrective motion toward the interior / away from the
    stagnant area for a fixed number of steps, whatever the planner proposes.
@@ -43,6 +46,7 @@ from companion.types import (
     ActionSteps,
     CameraFrame,
     Pose,
+    TargetCue,
     TargetSpec,
     ViewObservation,
     ViewSet,
@@ -113,9 +117,15 @@ class ExecutionBackbone:
     """Safety filter, altitude regulation, recovery and stop verification shared by every variant."""
 
     def __init__(
-        self, config: ExecutionConfig, steps: ActionSteps, fence: Geofence, target: TargetSpec
+        self,
+        config: ExecutionConfig,
+        steps: ActionSteps,
+        fence: Geofence,
+        target: TargetSpec,
+        cue: TargetCue | None = None,
     ) -> None:
         self.config = config
+        self.cue = cue
         self.steps = steps
         self.fence = fence
         self.target = target
@@ -141,6 +151,7 @@ class ExecutionBackbone:
         self._regulation_streak = 0
         self._regulation_pause_until = -1
         self._last_avoid: tuple[int, Action] | None = None
+        self._claims: list[tuple[int, tuple[float, float, float], float | None]] = []
 
     # ---- feasibility -----------------------------------------------------------------------------
 
@@ -270,6 +281,7 @@ class ExecutionBackbone:
             self._pause_regulation(ctx.step)
         if proposed.is_motion and (feas[proposed] or "").startswith("fence"):
             self._boundary_steps.append(ctx.step)
+        self._remember_claims(ctx, views)
         stop_check: StopCheck | None = None
         claim: _Claim | None = None
         if proposed is Action.STOP:
@@ -480,6 +492,7 @@ class ExecutionBackbone:
 
     def verify_stop(self, ctx: PlannerContext, views: ViewSet) -> StopCheck:
         """Whether a stop would pass now (see the module docstring)."""
+        self._remember_claims(ctx, views)
         return self._verify(ctx, views)[0]
 
     def _verify(self, ctx: PlannerContext, views: ViewSet) -> tuple[StopCheck, _Claim | None]:
@@ -504,6 +517,32 @@ class ExecutionBackbone:
         if ranged:
             return min(ranged, key=lambda c: c[0].range_m or 0.0)
         return checks[0]
+
+    def _remember_claims(self, ctx: PlannerContext, views: ViewSet) -> None:
+        """Keep the depth-located world point of every current qualified target-specific claim."""
+        horizon = ctx.step - self.config.stop_corroboration_window_steps
+        # Idempotent per step: a second look at the same step replaces that step's claims.
+        self._claims = [c for c in self._claims if horizon < c[0] != ctx.step]
+        for obs in ctx.observations:
+            frame = views.frames.get(obs.view)
+            if obs.can_support_stop and frame is not None:
+                measured = self._depth_range(obs, frame, ctx.pose)
+                if measured is not None:
+                    self._claims.append((ctx.step, measured[2], self._cue_share(obs)))
+
+    def _corroboration(self, point: tuple[float, float, float]) -> tuple[int, float]:
+        """Distinct recent steps whose claims near ``point`` met the cue, and the share of claims
+        near it that did (1.0 without a cue): a look-alike is claimed too, but rarely fully verified."""
+        r = self.config.stop_corroboration_radius_m
+        near = [(s, share) for s, p, share in self._claims if math.dist(p, point) <= r]
+        verified = [s for s, share in near if share is None or share >= self.config.stop_min_cue_share]
+        return len(set(verified)), (len(verified) / len(near) if near else 0.0)
+
+    def _cue_share(self, obs: ViewObservation) -> float | None:
+        if self.cue is None or not self.cue.verification_cues:
+            return None
+        met = {c.lower() for c in obs.verification_cues_met}
+        return sum(c.lower() in met for c in self.cue.verification_cues) / len(self.cue.verification_cues)
 
     def _evidence_hotspots(self, ctx: PlannerContext) -> list[Hotspot]:
         return [h for h in ctx.hotspots if h.evidence > self.config.stop_hotspot_min_evidence]
@@ -538,6 +577,21 @@ class ExecutionBackbone:
             f"{obs.view} {source} range {range_m:.1f} m + {self.size_correction_m:.1f} m size correction "
             f"= {estimate:.1f} m {'<=' if passed else '>'} {threshold:.1f} m"
         )
+        share = self._cue_share(obs)
+        if passed and share is not None and share < self.config.stop_min_cue_share:
+            passed = False
+            reason += f"; core verification cues {share:.0%} met < {self.config.stop_min_cue_share:.0%}"
+        if passed and source != "hotspot":
+            seen, consistency = self._corroboration(point)
+            if seen < self.config.stop_corroboration_steps:
+                passed = False
+                reason += f"; corroborated by {seen} step(s) < {self.config.stop_corroboration_steps}"
+            elif consistency < self.config.stop_min_verified_share:
+                passed = False
+                reason += (
+                    f"; only {consistency:.0%} of the claims there met the cue "
+                    f"< {self.config.stop_min_verified_share:.0%} (a look-alike?)"
+                )
         check = StopCheck(
             passed, reason, estimate, source, range_m, self.size_correction_m, threshold, obs.view
         )

@@ -138,6 +138,20 @@ class ExecutionConfig(StrictModel):
     """A hotspot gives a range estimate only when its evidence exceeds this."""
     stop_hotspot_fov_tolerance_deg: float = Field(10.0, ge=0)
     """A hotspot must lie within the claiming view's field of view widened by this."""
+    stop_corroboration_steps: int = Field(2, ge=1)
+    """A stop needs qualified target-specific claims from at least this many distinct steps (the
+    current one included) whose depth-located world points lie within stop_corroboration_radius_m:
+    a single-view hallucination or a passing confuser claim cannot end the episode."""
+    stop_corroboration_radius_m: float = Field(6.0, gt=0)
+    """Claims this close (3-D, metres) to the stop claim's world point corroborate it."""
+    stop_corroboration_window_steps: int = Field(20, ge=1)
+    """Only claims from the last this-many steps corroborate (old ones may be from elsewhere)."""
+    stop_min_verified_share: float = Field(0.6, ge=0, le=1)
+    """Of all recent claims near the stop claim's point, at least this share must meet the cue's
+    core verification cues: the target is verified in most of its claims, a look-alike in few."""
+    stop_min_cue_share: float = Field(1.0, ge=0, le=1)
+    """With a target cue, the stopping observation must meet at least this share of its core
+    verification cues (the shared target-verification criteria of `app:backbone`)."""
     approach_descend_elevation_deg: float = Field(60.0, gt=0, le=90)
     """A rejected stop whose claim lies at least this far below the horizon is approached by descending."""
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 from test_backbone_support import BIG_TARGET, MID_TARGET, make_backbone, make_ctx
@@ -18,6 +19,7 @@ from companion.types import (
     Pose,
     SemanticRole,
     SizeClass,
+    TargetCue,
     TargetSpec,
     ViewObservation,
     ViewSet,
@@ -164,3 +166,45 @@ def test_stop_without_any_claim_keeps_searching() -> None:
     decision = make_backbone().filter(STOP, make_ctx(POSE, 6.0), render_viewset(POSE, size=64))
     assert decision.action is Action.FORWARD
     assert decision.stop_check is not None and not decision.stop_check.passed
+
+
+def test_a_single_step_claim_is_not_enough_to_stop() -> None:
+    views, uv = _truck_scene(8.0)
+    backbone = make_backbone(BIG_TARGET, stop_corroboration_steps=2)
+    first = backbone.filter(
+        STOP, make_ctx(POSE, 6.0, step=3, target=BIG_TARGET, observations=[_claim(uv)]), views
+    )
+    assert first.action is not Action.STOP
+    assert first.stop_check is not None and "corroborated by 1 step" in first.stop_check.reason
+    # The same place claimed again on the next step corroborates it.
+    second = backbone.filter(
+        STOP, make_ctx(POSE, 6.0, step=4, target=BIG_TARGET, observations=[_claim(uv)]), views
+    )
+    assert second.action is Action.STOP and second.stop_check is not None and second.stop_check.passed
+
+
+def test_claims_elsewhere_do_not_corroborate() -> None:
+    backbone = make_backbone(BIG_TARGET, stop_corroboration_steps=2)
+    far_views, far_uv = _truck_scene(8.0, east_m=-20.0)
+    backbone.filter(
+        STOP, make_ctx(POSE, 6.0, step=3, target=BIG_TARGET, observations=[_claim(far_uv)]), far_views
+    )
+    views, uv = _truck_scene(8.0)
+    decision = backbone.filter(
+        STOP, make_ctx(POSE, 6.0, step=4, target=BIG_TARGET, observations=[_claim(uv)]), views
+    )
+    assert decision.action is not Action.STOP
+
+
+def test_with_a_cue_the_core_verification_cues_must_be_met() -> None:
+    views, uv = _truck_scene(8.0)
+    cue = TargetCue("cement truck", verification_cues=("rotating drum", "white cab"))
+    backbone = make_backbone(BIG_TARGET, cue=cue)
+    unmet = backbone.verify_stop(make_ctx(POSE, 6.0, target=BIG_TARGET, observations=[_claim(uv)]), views)
+    assert not unmet.passed and "verification cues 0% met" in unmet.reason
+    met = replace(_claim(uv), verification_cues_met=("rotating drum", "white cab"))
+    # Half of the claims at that place verified: a look-alike is claimed too, but rarely verified.
+    half = backbone.verify_stop(make_ctx(POSE, 6.0, step=11, target=BIG_TARGET, observations=[met]), views)
+    assert not half.passed and "look-alike" in half.reason
+    ok = backbone.verify_stop(make_ctx(POSE, 6.0, step=12, target=BIG_TARGET, observations=[met]), views)
+    assert ok.passed

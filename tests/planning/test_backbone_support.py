@@ -8,7 +8,7 @@ from companion.planning.backbone import ExecutionBackbone
 from companion.planning.config import ExecutionConfig
 from companion.planning.context import CoverageStats, GatingState, Hotspot, PlannerContext
 from companion.safety.geofence import Geofence
-from companion.types import Action, ActionSteps, Pose, SizeClass, TargetSpec, ViewObservation
+from companion.types import Action, ActionSteps, Pose, SizeClass, TargetCue, TargetSpec, ViewObservation
 
 MID_TARGET = TargetSpec("car", SizeClass.MID, "a green four-door car")
 BIG_TARGET = TargetSpec("cement truck", SizeClass.BIG, "a white cement truck", footprint_m2=34.5)
@@ -16,9 +16,14 @@ SEARCH_FENCE = Geofence.box(0.0, 0.0, 50.0, 0.0, 40.0)
 
 
 def make_backbone(
-    target: TargetSpec = MID_TARGET, fence: Geofence = SEARCH_FENCE, **config: object
+    target: TargetSpec = MID_TARGET,
+    fence: Geofence = SEARCH_FENCE,
+    cue: TargetCue | None = None,
+    **config: object,
 ) -> ExecutionBackbone:
-    return ExecutionBackbone(ExecutionConfig.model_validate(config), ActionSteps(), fence, target)
+    # Range checks are tested one step at a time; corroboration over steps has its own tests.
+    config.setdefault("stop_corroboration_steps", 1)
+    return ExecutionBackbone(ExecutionConfig.model_validate(config), ActionSteps(), fence, target, cue)
 
 
 def make_ctx(
