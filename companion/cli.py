@@ -1,0 +1,235 @@
+"""The `aerobelief` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from companion.config import ConfigError, MissionConfig, load_mission
+
+
+def _mission(path: str | None) -> MissionConfig:
+    return load_mission(path) if path else MissionConfig()
+
+
+def _print_json(data: Any) -> None:
+    print(json.dumps(data, indent=2))
+
+
+def cmd_perf(args: argparse.Namespace) -> int:
+    if args.what == "core":
+        from companion.perf import perf_core
+
+        if hasattr(os, "sched_setaffinity"):
+            os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # "one core of this machine"
+        result = perf_core(steps_total=args.steps)
+    elif args.what == "render":
+        from sim.world.generator import generate_scene
+
+        from sim.render import benchmark_render
+
+        result = benchmark_render(generate_scene(args.seed, None), seconds=args.seconds)
+    else:
+        from sim.autopilot.perf import measure_realtime_factor
+
+        result = {"autopilot": measure_realtime_factor()}
+    if args.json:
+        _print_json(result)
+    else:
+        for k, v in result.items():
+            print(f"{k}: {v}")
+    return 0
+
+
+def cmd_episodes(args: argparse.Namespace) -> int:
+    from sim.bench.episodes import episode_stats, generate_episodes, read_episodes, write_episodes
+
+    if args.action == "generate":
+        eps = generate_episodes(args.count, split=args.split, seed=args.seed)
+        write_episodes(eps, args.out)
+        print(f"wrote {len(eps)} episodes to {args.out}", file=sys.stderr)
+        return 0
+    res = read_episodes(args.file)
+    stats = episode_stats(res.episodes)
+    stats["rejected"] = res.rejected
+    _print_json(stats)
+    return 0
+
+
+def cmd_world(args: argparse.Namespace) -> int:
+    from sim.world.preview import write_preview
+
+    for path in write_preview(args.seed, Path(args.out), kind=args.kind):
+        print(path)
+    return 0
+
+
+def _episodes_for(args: argparse.Namespace) -> list[Any]:
+    from sim.bench.episodes import generate_episodes, read_episodes
+
+    if args.episodes:
+        res = read_episodes(args.episodes)
+        for why in res.rejected:
+            print(f"skipped: {why}", file=sys.stderr)
+        return res.episodes[: args.count] if args.count else res.episodes
+    if args.split is None and args.seed is None:
+        raise ConfigError("bench: give --split dev, --seed S or --episodes FILE")
+    return generate_episodes(args.count, split=args.split, seed=args.seed)
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from sim.bench.runner import iter_agents, run_bench
+
+    mission = _mission(args.mission)
+    episodes = _episodes_for(args)
+    out = Path(args.out)
+    executor_factory = None
+    if args.executor == "ray":
+        from sim.bench.ray_executor import ray_executor_factory
+
+        executor_factory = ray_executor_factory(args.address)
+    result = run_bench(
+        list(iter_agents(args.agent)),
+        episodes,
+        out,
+        mission,
+        workers=args.workers,
+        resume=args.resume,
+        observer=args.observer,
+        executor_factory=executor_factory,
+        progress=not args.quiet,
+    )
+    for name, s in result.summaries.items():
+        print(
+            f"{name}: episodes {s['episodes']} SR {s['sr']:.3f} OSR {s['osr']:.3f} SPL {s['spl']:.3f} "
+            f"collisions {s['collision_rate']:.3f} stop precision {s['stop_precision']:.3f} "
+            f"({s['episodes_per_s']:.2f} episodes/s) -> {out / name / 'summary.json'}"
+        )
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from sim.bench.report import write_report
+
+    path = write_report(Path(args.dir), episodes_to_plot=args.plot_episodes)
+    print(path)
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from sim.bench.export import export_uavon
+
+    n = export_uavon(Path(args.dir), Path(args.out), args.agent)
+    print(f"exported {n} tasks of {args.agent} to {args.out}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """One benchmark episode on the kinematic vehicle: the fastest end-to-end path."""
+    from sim.bench.episodes import generate_episodes
+    from sim.bench.runner import episode_path, run_episode, write_json_atomic
+
+    mission = _mission(args.mission)
+    ep = generate_episodes(args.index + 1, split="dev")[args.index]
+    rec = run_episode(ep, args.agent, mission, args.observer)
+    path = episode_path(Path(args.out), args.agent, ep.episode_id)
+    write_json_atomic(path, rec)
+    m = rec["metrics"]
+    print(
+        f"{ep.episode_id}: target {ep.true_name} ({ep.size_class.value}) -> {rec['termination']} after "
+        f"{rec['steps']} actions, distance {m['distance_to_target_m']:.1f} m, success {bool(m['success'])}, "
+        f"SPL {m['spl']:.3f}; record {path}"
+    )
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="aerobelief", description=__doc__)
+    p.add_argument("-v", "--verbose", action="store_true")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    perf = sub.add_parser("perf", help="benchmarks printing JSON")
+    perf.add_argument("what", choices=["core", "render", "sitl"])
+    perf.add_argument("--json", action="store_true")
+    perf.add_argument("--steps", type=int, default=150)
+    perf.add_argument("--seed", type=int, default=1)
+    perf.add_argument("--seconds", type=float, default=2.0)
+    perf.set_defaults(func=cmd_perf)
+
+    eps = sub.add_parser("episodes", help="generate or inspect episode sets")
+    eps_sub = eps.add_subparsers(dest="action", required=True)
+    gen = eps_sub.add_parser("generate")
+    grp = gen.add_mutually_exclusive_group(required=True)
+    grp.add_argument("--split", choices=["dev", "test"])
+    grp.add_argument("--seed", type=int)
+    gen.add_argument("--count", type=int, required=True)
+    gen.add_argument("--out", required=True)
+    st = eps_sub.add_parser("stats")
+    st.add_argument("file")
+    eps.set_defaults(func=cmd_episodes)
+
+    world = sub.add_parser("world", help="look at generated scenes")
+    world_sub = world.add_subparsers(dest="action", required=True)
+    prev = world_sub.add_parser("preview")
+    prev.add_argument("--seed", type=int, required=True)
+    prev.add_argument("--kind", default=None)
+    prev.add_argument("--out", required=True)
+    world.set_defaults(func=cmd_world)
+
+    bench = sub.add_parser("bench", help="run agents over episode sets")
+    bench.add_argument("--agent", required=True, help="NAME[,NAME...]")
+    bench.add_argument("--split", choices=["dev", "test"])
+    bench.add_argument("--seed", type=int)
+    bench.add_argument("--episodes", help="an episode file instead of --split/--seed")
+    bench.add_argument("--count", type=int, default=200)
+    bench.add_argument("--workers", type=int, default=1)
+    bench.add_argument("--out", required=True)
+    bench.add_argument("--resume", action="store_true")
+    bench.add_argument("--observer", default="vlm-default")
+    bench.add_argument("--mission", help="mission YAML for method parameters")
+    bench.add_argument("--executor", choices=["process", "ray"], default="process")
+    bench.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
+    bench.add_argument("--quiet", action="store_true")
+    bench.set_defaults(func=cmd_bench)
+
+    rep = sub.add_parser("report", help="Markdown report and plots from a bench directory")
+    rep.add_argument("dir")
+    rep.add_argument("--plot-episodes", type=int, default=3)
+    rep.set_defaults(func=cmd_report)
+
+    exp = sub.add_parser("export", help="write records in another harness's layout")
+    exp.add_argument("format", choices=["uavon"])
+    exp.add_argument("dir")
+    exp.add_argument("out")
+    exp.add_argument("--agent", default="aerobelief")
+    exp.set_defaults(func=cmd_export)
+
+    demo = sub.add_parser("demo", help="one dev episode on the kinematic vehicle")
+    demo.add_argument("--agent", default="aerobelief")
+    demo.add_argument("--index", type=int, default=0)
+    demo.add_argument("--observer", default="vlm-default")
+    demo.add_argument("--mission", default=None)
+    demo.add_argument("--out", default="runs/demo")
+    demo.set_defaults(func=cmd_demo)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s"
+    )
+    try:
+        return int(args.func(args))
+    except ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
