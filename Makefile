@@ -3,7 +3,7 @@
 #   make test   - installs what the tests need (Debian packages, Python extras) and runs every test
 PYTHON ?= python3
 PIP ?= $(PYTHON) -m pip
-APT_PACKAGES = libegl1 libgl1 libegl-mesa0 mosquitto
+APT_PACKAGES = libegl1 libgl1 libegl-mesa0 mosquitto chromium openssl
 
 .PHONY: install deps-system deps-test demo test lint
 
