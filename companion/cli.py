@@ -29,9 +29,8 @@ def cmd_perf(args: argparse.Namespace) -> int:
             os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # "one core of this machine"
         result = perf_core(steps_total=args.steps)
     elif args.what == "render":
-        from sim.world.generator import generate_scene
-
         from sim.render import benchmark_render
+        from sim.world.generator import generate_scene
 
         result = benchmark_render(generate_scene(args.seed, None), seconds=args.seconds)
     else:
