@@ -98,6 +98,7 @@ class AeroBeliefAgent:
         half = cfg.search_half_extent_m
         self.target = target
         self._cue = cue if cfg.ablation.object_reasoning else None
+        self.planner = StructuredPlanner(cfg.planner, self.steps)
         self.fence = Geofence.box(
             start_pose.north_m,
             start_pose.east_m,

@@ -78,6 +78,12 @@ class PlannerConfig(StrictModel):
     visited_centroid_min_m: float = Field(default=2.0, ge=0)
     """Fallback: the visited centroid steers the turn only when at least this far away."""
     default_turn: Literal[Action.ROTATE_LEFT, Action.ROTATE_RIGHT] = Action.ROTATE_RIGHT
+    climb_over_max_agl_m: float = Field(default=30.0, gt=0)
+    """When forward is blocked the planner climbs over the obstacle while below this height."""
+    hotspot_patience_steps: int = Field(default=20, ge=1)
+    """Steps spent on one evidence hotspot without a verified stop before it is dismissed."""
+    hotspot_dismiss_radius_m: float = Field(default=8.0, gt=0)
+    """Evidence hotspots within this distance of a dismissed one are not pursued again."""
     """Deterministic tie-break for the turn side when nothing else decides."""
 
 
@@ -155,6 +161,8 @@ class StructuredPlanner:
         self.steps = steps
         self._half_yaw_deg = steps.yaw_deg / 2.0
         self._half_fov_tan = math.tan(math.radians(config.camera_fov_deg) / 2.0)
+        self._dismissed: list[tuple[float, float]] = []
+        self._pursuit: tuple[float, float, int] | None = None
 
     # -- entry point ---------------------------------------------------------------------------------
 
@@ -173,6 +181,10 @@ class StructuredPlanner:
         feasible = set(ctx.feasible_actions)
         if intent.action == Action.STOP or intent.action in feasible:
             return PlannerDecision(intent.action, intent.reason)
+        climb_ok = ctx.altitude_agl_m + self.steps.vertical_m <= self.config.climb_over_max_agl_m
+        if intent.action == Action.FORWARD and Action.ASCEND in feasible and climb_ok:
+            # A UAV can go over what blocks its way instead of around it.
+            return PlannerDecision(Action.ASCEND, f"{intent.reason}; forward blocked, climb over")
         tie_right = self.config.default_turn == Action.ROTATE_RIGHT
         for alt in _alternatives(intent.action, intent.side, tie_right):
             if alt in feasible:
@@ -255,14 +267,38 @@ class StructuredPlanner:
         stop_alt = self.config.stop_altitude_agl_m.of(ctx.target.size_class)
         above_stop_alt = ctx.altitude_agl_m > stop_alt + self.steps.vertical_m / 2.0
         for h in sorted((h for h in ctx.hotspots if self._is_evidence(ctx, h)), key=_hotspot_key):
+            if self._dismissed_at(h.north_m, h.east_m):
+                continue
             dist = ctx.pose.horizontal_distance_to(h.north_m, h.east_m)
             what = f"evidence hotspot (score {h.score:.2f}, {dist:.0f} m)"
+            if self._pursue(h, ctx.step):
+                what += f", dismissed after {self.config.hotspot_patience_steps} steps without a stop"
+                continue
             if dist > self.config.hotspot_arrival_m:
                 return self._head_to(ctx, ctx.pose.bearing_to_deg(h.north_m, h.east_m), what)
             if above_stop_alt:
                 return _Intent(Action.DESCEND, 0, f"{what} reached: descend towards {stop_alt:.0f} m")
             # Reached and already low: the views there tell; try the next hypothesis.
         return None
+
+    def _dismissed_at(self, north_m: float, east_m: float) -> bool:
+        r = self.config.hotspot_dismiss_radius_m
+        return any(math.hypot(north_m - n, east_m - e) <= r for n, e in self._dismissed)
+
+    def _pursue(self, h: Hotspot, step: int) -> bool:
+        """Count the steps spent on the evidence hypothesis at ``h``; True once it is to be dismissed.
+
+        The evidence layer never forgets, so a look-alike's hotspot would draw the UAV forever; the
+        backbone's stop verification is what tells them apart, and it had its chances."""
+        r = self.config.hotspot_dismiss_radius_m
+        if self._pursuit is None or math.hypot(h.north_m - self._pursuit[0], h.east_m - self._pursuit[1]) > r:
+            self._pursuit = (h.north_m, h.east_m, step)
+            return False
+        if step - self._pursuit[2] >= self.config.hotspot_patience_steps:
+            self._dismissed.append((self._pursuit[0], self._pursuit[1]))
+            self._pursuit = None
+            return True
+        return False
 
     def _intuition_hotspots(self, ctx: PlannerContext) -> list[tuple[Hotspot, float, float]]:
         """Intuition hotspots not yet reached, best first, with their bearing and distance."""

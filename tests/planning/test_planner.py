@@ -362,3 +362,29 @@ def test_fallback_turns_away_from_visited_area() -> None:
     d = PLANNER.decide(context(pose_history=history, feasible_actions=blocked))
     assert d.action is Action.ROTATE_RIGHT
     assert "away from the visited area" in d.reason
+
+
+def test_blocked_forward_climbs_over_below_the_climb_ceiling() -> None:
+    planner = StructuredPlanner(CFG, STEPS)
+    blocked = tuple(a for a in ALL_MOTION if a is not Action.FORWARD)
+    hot = hotspot_at(30.0, 0.0, 0.9, evidence=0.9)
+    ctx = context(hotspots=(hot,), gating=GatingState.SPARSE, feasible_actions=blocked, altitude_agl_m=10.0)
+    d = planner.decide(ctx)
+    assert d.action is Action.ASCEND and "climb over" in d.reason
+    high = dataclasses.replace(ctx, altitude_agl_m=CFG.climb_over_max_agl_m)
+    assert planner.decide(high).action is not Action.ASCEND
+
+
+def test_an_evidence_hotspot_is_dismissed_after_its_patience_runs_out() -> None:
+    planner = StructuredPlanner(CFG, STEPS)
+    hot = hotspot_at(30.0, 0.0, 0.9, evidence=0.9)
+    ctx = context(hotspots=(hot,), gating=GatingState.SPARSE, guidance=GUIDE_LEFT)
+    for step in range(CFG.hotspot_patience_steps):
+        d = planner.decide(dataclasses.replace(ctx, step=step))
+        assert "evidence hotspot" in d.reason
+    # Its chances are spent: the look-alike's evidence no longer draws the UAV; guidance takes over.
+    later = planner.decide(dataclasses.replace(ctx, step=CFG.hotspot_patience_steps))
+    assert "evidence hotspot" not in later.reason and later.action is Action.ROTATE_LEFT
+    nearby = hotspot_at(33.0, 2.0, 0.9, evidence=0.9)
+    again = planner.decide(dataclasses.replace(ctx, step=CFG.hotspot_patience_steps + 1, hotspots=(nearby,)))
+    assert "evidence hotspot" not in again.reason
