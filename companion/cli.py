@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import os
@@ -25,9 +26,15 @@ def cmd_perf(args: argparse.Namespace) -> int:
     if args.what == "core":
         from companion.perf import perf_core
 
-        if hasattr(os, "sched_setaffinity"):
-            os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # "one core of this machine"
-        result = perf_core(steps_total=args.steps)
+        pinned = hasattr(os, "sched_setaffinity")
+        if pinned:
+            cores = os.sched_getaffinity(0)
+            os.sched_setaffinity(0, {min(cores)})  # "on one core of this machine"
+        try:
+            result = perf_core(steps_total=args.steps)
+        finally:
+            if pinned:
+                os.sched_setaffinity(0, cores)
     elif args.what == "render":
         from sim.render import benchmark_render
         from sim.world.generator import generate_scene
@@ -128,6 +135,34 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_gcs(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from companion.gcs.server import serve_gcs
+
+    key = os.environ.get(args.key_env, "").encode() or None
+    with contextlib.suppress(KeyboardInterrupt):
+        asyncio.run(
+            serve_gcs(
+                args.broker,
+                args.host,
+                args.port,
+                args.vehicle_id,
+                command_key=key,
+                ready=lambda url: print(f"ground station at {url}", flush=True),
+            )
+        )
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from companion.telemetry.replay import replay
+
+    res = replay(Path(args.flightdir), Path(args.out))
+    print(f"{len(res.frames)} frames in {args.out}" + (f", video {res.video}" if res.video else ""))
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """One benchmark episode on the kinematic vehicle: the fastest end-to-end path."""
     from sim.bench.episodes import generate_episodes
@@ -207,6 +242,21 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("out")
     exp.add_argument("--agent", default="aerobelief")
     exp.set_defaults(func=cmd_export)
+
+    gcs = sub.add_parser("gcs", help="serve the live ground-station web page from an MQTT broker")
+    gcs.add_argument("--broker", required=True, help="mqtt://[user:pass@]HOST:PORT or mqtts://...")
+    gcs.add_argument("--vehicle-id", default="uav1")
+    gcs.add_argument("--host", default="127.0.0.1")
+    gcs.add_argument("--port", type=int, default=8080)
+    gcs.add_argument(
+        "--key-env", default="AEROBELIEF_COMMAND_KEY", help="env var holding the command HMAC key"
+    )
+    gcs.set_defaults(func=cmd_gcs)
+
+    rp = sub.add_parser("replay", help="render a flight or benchmark episode as PNG frames (and MP4)")
+    rp.add_argument("flightdir", help="a flight directory or an episode record JSON")
+    rp.add_argument("--out", required=True)
+    rp.set_defaults(func=cmd_replay)
 
     demo = sub.add_parser("demo", help="one dev episode on the kinematic vehicle")
     demo.add_argument("--agent", default="aerobelief")
