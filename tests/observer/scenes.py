@@ -17,23 +17,11 @@ import numpy.typing as npt
 from companion.testing import Box, render_frame
 from companion.types import CameraFrame, Pose, SizeClass, TargetSpec
 from sim.observer import ObserverProfile, SimulatedObserver, load_profile
+from sim.world.catalogue import CategorySpec
 from sim.world.scene import ObjectKind, Primitive, PrimitiveKind, Scene, SceneObject, Terrain
 
-
-@dataclass(frozen=True)
-class Category:
-    """A catalogue entry with the fields of the sim.world.catalogue.CategorySpec contract."""
-
-    key: str
-    name: str
-    size_class: SizeClass
-    parts: tuple[str, ...]
-    discriminative_attributes: tuple[str, ...]
-    verification_cues: tuple[str, ...]
-    appearance_by_range: dict[str, str]
-    supportive_contexts: tuple[str, ...]
-    suppressive_contexts: tuple[str, ...]
-    confusers: tuple[str, ...]
+# The test catalogue uses the real contract type.
+Category = CategorySpec
 
 
 def _category(key: str, name: str, size: SizeClass, **kw: tuple[str, ...]) -> Category:
