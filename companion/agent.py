@@ -8,7 +8,7 @@ the views and the per-view observations the perception backend returned.
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -76,13 +76,19 @@ class AeroBeliefAgent:
     """The full method; each `tab:ablation` variant is this class with switches in ``config.ablation``."""
 
     def __init__(
-        self, config: MethodConfig, steps: ActionSteps, max_actions: int, name: str = "aerobelief"
+        self,
+        config: MethodConfig,
+        steps: ActionSteps,
+        max_actions: int,
+        name: str = "aerobelief",
+        planner_factory: Callable[[], Planner] | None = None,
     ) -> None:
         self.name = name
         self.config = config
         self.steps = steps
         self.max_actions = max_actions
-        self.planner: Planner = StructuredPlanner(config.planner, steps)
+        self._planner_factory = planner_factory or (lambda: StructuredPlanner(config.planner, steps))
+        self.planner: Planner = self._planner_factory()
         self._pose_history: list[Pose] = []
         self._action_history: list[Action] = []
         self._cue: TargetCue | None = None
@@ -98,7 +104,7 @@ class AeroBeliefAgent:
         half = cfg.search_half_extent_m
         self.target = target
         self._cue = cue if cfg.ablation.object_reasoning else None
-        self.planner = StructuredPlanner(cfg.planner, self.steps)
+        self.planner = self._planner_factory()
         self.fence = Geofence.box(
             start_pose.north_m,
             start_pose.east_m,
@@ -173,6 +179,11 @@ class AeroBeliefAgent:
             coverage=CoverageStats(covered, gain_m2, self._steps_since_gain),
             feasible_actions=tuple(a for a in Action if a not in blocked),
         )
+        set_maps = getattr(self.planner, "set_maps", None)
+        if set_maps is not None and abl.dual_layer:
+            from companion.planning.mllm_planner import planner_maps
+
+            set_maps(planner_maps(self.belief, self.coverage))
         proposal = self.planner.decide(ctx)
         t4 = time.perf_counter()
         execution = self.backbone.filter(proposal, ctx, inp.views)

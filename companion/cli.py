@@ -11,11 +11,33 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from companion.config import ConfigError, MissionConfig, load_mission
+from companion.config import ConfigError, MissionConfig, load_mission, parse_config
 
 
 def _mission(path: str | None) -> MissionConfig:
     return load_mission(path) if path else MissionConfig()
+
+
+def with_model_overrides(mission: MissionConfig, args: argparse.Namespace) -> MissionConfig:
+    """Apply ``--perception/--endpoint/--model/--planner`` to a mission config (validated again)."""
+    perception = mission.perception.model_dump()
+    for key in ("backend", "endpoint", "model"):
+        value = getattr(args, "perception" if key == "backend" else key, None)
+        if value is not None:
+            perception[key] = value
+    data = {**mission.model_dump(), "perception": perception}
+    if getattr(args, "planner", None) is not None:
+        data["planner"] = args.planner
+    return parse_config(MissionConfig, data, "command line")
+
+
+def add_model_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--perception", choices=["sim", "openai", "transformers"], default=None)
+    p.add_argument(
+        "--endpoint", default=None, help="OpenAI-compatible base URL, e.g. http://127.0.0.1:8000/v1"
+    )
+    p.add_argument("--model", default=None, help="served model name, or a local checkpoint directory")
+    p.add_argument("--planner", choices=["structured", "mllm"], default=None)
 
 
 def _print_json(data: Any) -> None:
@@ -35,6 +57,14 @@ def cmd_perf(args: argparse.Namespace) -> int:
         finally:
             if pinned:
                 os.sched_setaffinity(0, cores)
+    elif args.what == "vlm":
+        import asyncio
+
+        from companion.perception.backends.perf import perf_vlm
+
+        if not args.endpoint:
+            raise ConfigError("perf vlm: give --endpoint URL (an OpenAI-compatible server)")
+        result = asyncio.run(perf_vlm(args.endpoint, args.model, n_views=args.views))
     elif args.what == "render":
         from sim.render import benchmark_render
         from sim.world.generator import generate_scene
@@ -91,7 +121,7 @@ def _episodes_for(args: argparse.Namespace) -> list[Any]:
 def cmd_bench(args: argparse.Namespace) -> int:
     from sim.bench.runner import iter_agents, run_bench
 
-    mission = _mission(args.mission)
+    mission = with_model_overrides(_mission(args.mission), args)
     episodes = _episodes_for(args)
     out = Path(args.out)
     executor_factory = None
@@ -188,7 +218,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     perf = sub.add_parser("perf", help="benchmarks printing JSON")
-    perf.add_argument("what", choices=["core", "render", "sitl"])
+    perf.add_argument("what", choices=["core", "render", "sitl", "vlm"])
+    perf.add_argument("--endpoint", default=None, help="perf vlm: OpenAI-compatible base URL")
+    perf.add_argument("--model", default="Qwen/Qwen3-VL-8B-Instruct", help="perf vlm: served model name")
+    perf.add_argument("--views", type=int, default=8, help="perf vlm: number of view requests")
     perf.add_argument("--json", action="store_true")
     perf.add_argument("--steps", type=int, default=150)
     perf.add_argument("--seed", type=int, default=1)
@@ -229,6 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--executor", choices=["process", "ray"], default="process")
     bench.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
     bench.add_argument("--quiet", action="store_true")
+    add_model_options(bench)
     bench.set_defaults(func=cmd_bench)
 
     rep = sub.add_parser("report", help="Markdown report and plots from a bench directory")

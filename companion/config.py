@@ -16,6 +16,7 @@ from pydantic import Field, ValidationError
 from companion.belief.config import BeliefConfig
 from companion.configbase import StrictModel
 from companion.coverage.config import CoverageConfig
+from companion.perception.backends.config import VlmConfig
 from companion.perception.qualification import QualificationConfig
 from companion.planning.config import DistanceBands, ExecutionConfig
 from companion.planning.planner import PlannerConfig
@@ -104,11 +105,28 @@ class MethodConfig(StrictModel):
 
 class PerceptionConfig(StrictModel):
     backend: Literal["sim", "openai", "transformers"] = "sim"
+    """``sim``: simulated observer; ``openai``: OpenAI-compatible server; ``transformers``: in process."""
     profile: str = "vlm-default"
     """Error profile of the simulated observer (a YAML under sim/observer/profiles)."""
     endpoint: str | None = None
+    """Base URL of the OpenAI-compatible API (overrides vlm.chat.endpoint)."""
     model: str | None = None
+    """Served model name, or a local checkpoint directory for ``transformers`` (overrides vlm.chat.model)."""
     timeout_s: float = Field(20.0, gt=0)
+    """Whole budget of one per-view call, retries included (the mission's perception watchdog)."""
+    vlm: VlmConfig = VlmConfig()
+    """Request, parsing and prompt settings of the real model backends."""
+
+    def vlm_config(self) -> VlmConfig:
+        """The VLM settings with this section's backend, endpoint and model applied."""
+        if self.backend == "sim":
+            raise ConfigError("perception.backend is 'sim': there is no model to configure")
+        chat: dict[str, str] = {"backend": self.backend}
+        if self.endpoint:
+            chat["endpoint"] = self.endpoint
+        if self.model:
+            chat["model"] = self.model
+        return self.vlm.model_copy(update={"chat": self.vlm.chat.model_copy(update=chat)})
 
 
 class MissionConfig(StrictModel):
@@ -117,6 +135,8 @@ class MissionConfig(StrictModel):
     actions: ActionSpaceConfig = ActionSpaceConfig()
     cameras: CameraConfig = CameraConfig()
     perception: PerceptionConfig = PerceptionConfig()
+    planner: Literal["structured", "mllm"] = "structured"
+    """``mllm``: the perception model plans, with the structured planner as its fallback."""
     extra: dict[str, Any] = Field(default_factory=dict)
     """Sections owned by the runners (episode selection, vehicle link, telemetry)."""
 

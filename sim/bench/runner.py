@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from companion.agent import Agent
-from companion.config import MissionConfig
+from companion.config import CameraConfig, MissionConfig
 from companion.coverage.quadtree import CoverageQuadtree
 from companion.mission import MissionSettings, MissionSupervisor
 from companion.types import Pose, ViewSet
@@ -52,22 +52,24 @@ def _scene(seed: int, kind: str) -> Scene:
     return generate_scene(seed, kind)
 
 
-_renderers: dict[tuple[int, str, tuple[int, int]], Any] = {}
+_renderers: dict[tuple[Any, ...], Any] = {}
 
 
-def _renderer(seed: int, kind: str, depth_size: tuple[int, int], hfov_deg: float, max_range_m: float) -> Any:
+def _renderer(seed: int, kind: str, cams: CameraConfig, with_rgb: bool) -> Any:
+    """One renderer per worker, kept while episodes share the scene. RGB only for a real model:
+    the simulated observer reads ids and depth."""
     from sim.render import make_renderer
 
-    key = (seed, kind, depth_size)
+    key = (seed, kind, cams, with_rgb)
     if key not in _renderers:
         for old in list(_renderers):
             _renderers.pop(old).close()
         _renderers[key] = make_renderer(
             _scene(seed, kind),
-            rgb_size=None,
-            depth_size=depth_size,
-            hfov_deg=hfov_deg,
-            max_range_m=max_range_m,
+            rgb_size=cams.rgb_size if with_rgb else None,
+            depth_size=cams.depth_size,
+            hfov_deg=cams.hfov_deg,
+            max_range_m=cams.max_range_m,
         )
     return _renderers[key]
 
@@ -117,11 +119,36 @@ def make_agent(name: str, mission: MissionConfig) -> Agent:
     steps = mission.actions.steps()
     if name in ABLATIONS:
         method = mission.method.model_copy(update={"ablation": ABLATIONS[name]})
-        return AeroBeliefAgent(method, steps, mission.actions.max_actions, name=name)
+        factory = _planner_factory(mission)
+        return AeroBeliefAgent(method, steps, mission.actions.max_actions, name=name, planner_factory=factory)
     if name in BASELINES:
         return BASELINES[name](mission, name)
     allowed = ", ".join([*ABLATIONS, *BASELINES])
     raise ValueError(f"unknown agent {name!r}; allowed: {allowed}")
+
+
+def _planner_factory(mission: MissionConfig) -> Callable[[], Any] | None:
+    """The MLLM planner over the perception model when the mission asks for it (structured as fallback)."""
+    if mission.planner != "mllm":
+        return None
+    from companion.perception.backends.factory import make_chat_model
+    from companion.planning.mllm_planner import MllmPlanner
+    from companion.planning.planner import StructuredPlanner
+
+    chat_cfg = mission.perception.vlm_config().chat
+    steps = mission.actions.steps()
+    return lambda: MllmPlanner(
+        make_chat_model(chat_cfg), StructuredPlanner(mission.method.planner, steps), steps
+    )
+
+
+def make_perception(mission: MissionConfig, observer: Callable[[], Any]) -> Any:
+    """The perception backend the mission names; ``observer`` builds the simulated one."""
+    if mission.perception.backend == "sim":
+        return observer()
+    from companion.perception.backends.factory import make_perception_backend
+
+    return make_perception_backend(mission.perception.vlm_config(), mission.method.bands)
 
 
 def agent_names() -> list[str]:
@@ -158,11 +185,9 @@ def simulate_episode(
         raise ValueError(
             f"episode {episode.episode_id}: no scene reference; only generated episodes can be simulated"
         )
-    cams = mission.cameras
     scene = _scene(episode.scene_seed, episode.scene_kind)
-    renderer = _renderer(
-        episode.scene_seed, episode.scene_kind, cams.depth_size, cams.hfov_deg, cams.max_range_m
-    )
+    with_rgb = mission.perception.backend != "sim"
+    renderer = _renderer(episode.scene_seed, episode.scene_kind, mission.cameras, with_rgb)
     steps = mission.actions.steps()
     vehicle = KinematicVehicle(scene, episode.start_pose, steps)
     # Frames are stamped with the vehicle's simulated clock: the observer's draws depend on it,
@@ -170,12 +195,12 @@ def simulate_episode(
     sim_rig = SimCameraRig(renderer, clock_us=lambda: vehicle.clock_us)
     rig = MeasuringRig(sim_rig, episode.start_pose, mission.method.search_half_extent_m)
     target = episode.target_spec()
-    observer = SimulatedObserver(
-        scene,
-        episode.target_object_id,
-        target,
-        load_profile(observer_profile),
-        seed=episode_seed(episode.episode_id),
+    object_id = episode.target_object_id
+    observer = make_perception(
+        mission,
+        lambda: SimulatedObserver(
+            scene, object_id, target, load_profile(observer_profile), seed=episode_seed(episode.episode_id)
+        ),
     )
     agent = make_agent(agent_name, mission)
     recorder = EpisodeRecorder()
