@@ -186,6 +186,34 @@ def _layer_panel(values: np.ndarray, title: str, size_px: int = 300) -> np.ndarr
     return img
 
 
+def _scene_panel(sim: Any, size_px: int) -> np.ndarray:
+    """The scene from above over the search box, with the trajectory, start and target."""
+    from sim.world.preview import MAP_PX_PER_M, top_down_map
+
+    rec = sim.record
+    start, t = rec["start_pose"], rec["target"]["position_ned"]
+    img = top_down_map(sim.scene, (start["north_m"], start["east_m"]), (t[0], t[1]))
+    terrain = sim.scene.terrain
+    h = img.shape[0]
+
+    def px(n: float, e: float) -> tuple[int, int]:
+        return (
+            round((e - terrain.origin_east_m) * MAP_PX_PER_M),
+            round(h - (n - terrain.origin_north_m) * MAP_PX_PER_M),
+        )
+
+    pts = [px(p["north_m"], p["east_m"]) for p in rec["trajectory"]]
+    for a, b in itertools.pairwise(pts):
+        cv2.line(img, a, b, (255, 255, 0), 2)
+    half = 55.0
+    x0, y0 = px(start["north_m"] + half, start["east_m"] - half)
+    x1, y1 = px(start["north_m"] - half, start["east_m"] + half)
+    crop = img[max(y0, 0) : max(y1, 1), max(x0, 0) : max(x1, 1)]
+    crop = cv2.resize(crop, (size_px, size_px), interpolation=cv2.INTER_AREA)
+    cv2.putText(crop, "scene + trajectory", (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1)
+    return crop
+
+
 def trajectory_figure(path: Path, sim: Any) -> None:
     """Trajectory over the fused map, beside the intuition, evidence and fused layers and the quadtree."""
     record, agent = sim.record, sim.agent
@@ -214,6 +242,7 @@ def trajectory_figure(path: Path, sim: Any) -> None:
             _layer_panel(belief.intuition, "intuition", size_px),
             _layer_panel(belief.evidence, "evidence", size_px),
         ]
+    panels.insert(0, _scene_panel(sim, size_px))
     tree = getattr(agent, "coverage", None) or sim.coverage
     quad = np.full((size_px, size_px, 3), 30, np.uint8)
     leaves = tree.leaves()
