@@ -17,7 +17,7 @@ deps-system:
 	else echo "not root or no apt-get: install $(APT_PACKAGES) yourself for the EGL renderer and MQTT tests"; fi
 
 deps-test: deps-system
-	$(PIP) install -q -e '.[dev,vlm]'
+	$(PIP) install -q -e '.[dev,vlm,ray]'
 
 demo: deps-system install
 	aerobelief demo

@@ -97,3 +97,21 @@ def test_a_crash_in_one_episode_is_recorded_and_the_run_goes_on(
 def test_unknown_agent_is_refused(tmp_path: Path, episodes) -> None:
     with pytest.raises(ValueError, match="allowed"):
         run_bench(["nope"], episodes, tmp_path, MISSION, progress=False)
+
+
+@pytest.mark.slow
+def test_ray_executor_gives_the_same_records(tmp_path: Path, episodes) -> None:
+    pytest.importorskip("ray")
+    from sim.bench.ray_executor import ray_executor_factory
+
+    run_bench(["aerobelief"], episodes[:2], tmp_path / "local", MISSION, workers=1, progress=False)
+    run_bench(
+        ["aerobelief"],
+        episodes[:2],
+        tmp_path / "ray",
+        MISSION,
+        workers=2,
+        progress=False,
+        executor_factory=ray_executor_factory(None),
+    )
+    assert _records(tmp_path / "local", "aerobelief") == _records(tmp_path / "ray", "aerobelief")
