@@ -270,6 +270,16 @@ class BenchResult:
     summaries: dict[str, dict[str, Any]]
 
 
+def _finished(path: Path) -> bool:
+    """A record that ended the episode; error records are run again on resume."""
+    if not path.exists():
+        return False
+    try:
+        return bool(json.loads(path.read_text()).get("termination") != "error")
+    except json.JSONDecodeError:
+        return False
+
+
 def episode_path(out_dir: Path, agent: str, episode_id: str) -> Path:
     return out_dir / agent / "episodes" / f"{episode_id}.json"
 
@@ -324,7 +334,7 @@ def run_bench(
     for agent in agents:
         make_agent(agent, mission)  # fail fast on an unknown name
         write_json_atomic(out_dir / agent / "mission.json", mission.model_dump(mode="json"))
-        todo = [e for e in episodes if not (resume and episode_path(out_dir, agent, e.episode_id).exists())]
+        todo = [e for e in episodes if not (resume and _finished(episode_path(out_dir, agent, e.episode_id)))]
         t0 = time.monotonic()
         bar = Progress(agent, len(todo)) if progress and todo else None
         args = [(e, agent, mission, observer, str(episode_path(out_dir, agent, e.episode_id))) for e in todo]

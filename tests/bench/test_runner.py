@@ -92,6 +92,11 @@ def test_a_crash_in_one_episode_is_recorded_and_the_run_goes_on(
     err = json.loads(episode_path(tmp_path, "aerobelief", bad).read_text())
     assert err["termination"] == "error" and "renderer exploded" in err["error"]
     assert res.summaries["aerobelief"]["episodes"] == 2 and res.summaries["aerobelief"]["errors"] == 1
+    # Resume runs the failed episode again and leaves the finished ones alone.
+    monkeypatch.setattr(runner, "simulate_episode", real)
+    again = run_bench(["aerobelief"], episodes, tmp_path, MISSION, resume=True, progress=False)
+    assert again.summaries["aerobelief"]["episodes_run"] == 1
+    assert again.summaries["aerobelief"]["episodes"] == 3 and again.summaries["aerobelief"]["errors"] == 0
 
 
 def test_unknown_agent_is_refused(tmp_path: Path, episodes) -> None:
