@@ -141,3 +141,32 @@ def test_the_mllm_planner_on_the_in_process_model(model: TransformersChatModel) 
 def test_a_missing_checkpoint_is_a_clear_error(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match="never downloaded"):
         make_chat_model(chat_config(tmp_path / "absent"))
+
+
+@pytest.mark.render
+def test_an_episode_on_the_tiny_checkpoint(tmp_path: Path) -> None:
+    """`aerobelief bench --perception transformers --planner mllm` flies a whole (short) episode."""
+    import json
+
+    from companion.cli import main
+
+    path = build_tiny_qwen_vl(tmp_path / "ckpt", "qwen3_vl")
+    mission = tmp_path / "m.yaml"
+    mission.write_text("actions:\n  max_actions: 3\nperception:\n  vlm:\n    view_max_tokens: 24\n")
+    out = tmp_path / "b"
+    args = ["bench", "--agent", "aerobelief", "--seed", "3", "--count", "1", "--out", str(out), "--mission"]
+    args += [
+        str(mission),
+        "--perception",
+        "transformers",
+        "--model",
+        str(path),
+        "--planner",
+        "mllm",
+        "--quiet",
+    ]
+    assert main(args) == 0
+    rec = json.loads(next((out / "aerobelief" / "episodes").glob("*.json")).read_text())
+    # The random model's answers are garbage: safe observations, no stop, the planner falls back.
+    assert rec["termination"] == "step_limit" and rec["steps"] == 3
+    assert all(a["planner"].startswith("fallback") or a["planner"] == "mllm" for a in rec["actions"])
