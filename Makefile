@@ -20,7 +20,7 @@ deps-test: deps-system
 	$(PIP) install -q -e '.[dev,vlm,ray]'
 
 demo: deps-system install
-	aerobelief demo
+	aerobelief sitl --mission mission_configs/demo.yaml
 
 test: deps-test lint
 	$(PYTHON) -m pytest -q

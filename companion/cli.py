@@ -72,8 +72,12 @@ def cmd_perf(args: argparse.Namespace) -> int:
         result = benchmark_render(generate_scene(args.seed, None), seconds=args.seconds)
     else:
         from sim.autopilot.perf import measure_realtime_factor
+        from sim.sitl import perf_sitl_flight
 
-        result = {"autopilot": measure_realtime_factor()}
+        result = {
+            "autopilot": measure_realtime_factor(),
+            "flight": perf_sitl_flight(args.actions, args.episode_index, args.speed),
+        }
     if args.json:
         _print_json(result)
     else:
@@ -193,6 +197,118 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def _flight_report(summary: dict[str, Any], flight_dir: Path) -> int:
+    dist = summary["final_distance_m"]
+    rtf = summary["real_time_factor"]
+    print(
+        f"{summary.get('episode_id', 'flight')}: {summary['outcome']} ({summary['termination']}) after "
+        f"{summary['actions']} actions, distance {'?' if dist is None else f'{dist:.1f} m'}, "
+        f"path {summary['path_length_m']:.1f} m, landing: {summary['landing']}, "
+        f"{summary['wall_s']:.0f} s wall, real-time factor {'?' if rtf is None else f'{rtf:.2f}'}; "
+        f"flight log {flight_dir}"
+    )
+    if summary.get("error"):
+        print(f"error: {summary['error']}", file=sys.stderr)
+    return 1 if summary["outcome"] == "error" else 0
+
+
+def cmd_sitl(args: argparse.Namespace) -> int:
+    """One dev episode through MAVSDK against the simulated autopilot (JSBSim quadrotor)."""
+    from companion.flight import new_flight_dir
+    from sim.sitl import DEMO_EPISODE_INDEX, SitlError, run_sitl_flight, split_episode
+
+    mission = with_model_overrides(_mission(args.mission), args)
+    episode = split_episode(DEMO_EPISODE_INDEX if args.episode_index is None else args.episode_index)
+    flight_dir = new_flight_dir(Path(args.out), episode.episode_id)
+    print(
+        f"{episode.episode_id}: find {episode.true_name} ({episode.size_class.value}: "
+        f"{episode.description}); autopilot at {args.speed:g}x, flight log {flight_dir}",
+        flush=True,
+    )
+    try:
+        summary = run_sitl_flight(
+            mission,
+            episode,
+            flight_dir,
+            speed=args.speed,
+            broker_url=args.broker,
+            gcs_port=args.gcs_port or None,
+        )
+    except SitlError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    return _flight_report(summary, flight_dir)
+
+
+def cmd_fly(args: argparse.Namespace) -> int:
+    """The same application against any autopilot; cameras as the mission's extra.cameras says."""
+    import asyncio
+
+    from companion.flight import (
+        NO_DEPTH,
+        FlightApp,
+        FlightError,
+        FlightSetup,
+        cameras_config,
+        flight_config,
+        new_flight_dir,
+    )
+
+    mission = with_model_overrides(_mission(args.mission), args)
+    url = args.connect or flight_config(mission).vehicle.connection_url
+    cams = cameras_config(mission)
+    if cams.source != "sim":
+        raise FlightError(NO_DEPTH)
+    from sim.bench.runner import make_perception
+    from sim.sitl import SimWorld, SitlError, mission_agent, split_episode
+
+    episode = split_episode(cams.episode_index, cams.split)
+    with_rgb = args.broker is not None or mission.perception.backend != "sim"
+    try:
+        world = SimWorld.for_episode(episode, mission, rgb=with_rgb)
+    except SitlError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    flight_dir = new_flight_dir(Path(args.out), episode.episode_id)
+    try:
+        app = FlightApp(
+            FlightSetup(
+                url=url,
+                mission=mission,
+                rig=world.rig,
+                perception=make_perception(mission, lambda: world.observer),
+                agent=mission_agent(mission),
+                target=episode.target_spec(),
+                flight_dir=flight_dir,
+                takeoff_altitude_m=world.start_agl_m,
+                start_yaw_deg=episode.start_pose.yaw_deg,
+                target_ned=world.target_ned,
+                meta={**world.meta(), "runner": "fly"},
+                broker_url=args.broker,
+            )
+        )
+        summary = asyncio.run(app.run())
+    finally:
+        world.close()
+    return _flight_report(summary, flight_dir)
+
+
+def cmd_doctor(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from companion.doctor import run_doctor
+
+    mission = load_mission(args.mission) if args.mission else None
+    checks = asyncio.run(
+        run_doctor(args.connect, mission, args.broker, args.endpoint, args.model, args.timeout)
+    )
+    for check in checks:
+        print(check.line(), flush=True)
+    failed = [c.name for c in checks if c.status == "FAIL"]
+    print(f"{len(failed)} check(s) failed: {', '.join(failed)}" if failed else "all checks passed")
+    return 1 if failed else 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """One benchmark episode on the kinematic vehicle: the fastest end-to-end path."""
     from sim.bench.episodes import generate_episodes
@@ -226,6 +342,9 @@ def build_parser() -> argparse.ArgumentParser:
     perf.add_argument("--steps", type=int, default=150)
     perf.add_argument("--seed", type=int, default=1)
     perf.add_argument("--seconds", type=float, default=2.0)
+    perf.add_argument("--actions", type=int, default=5, help="perf sitl: actions of the short flight")
+    perf.add_argument("--episode-index", type=int, default=None, help="perf sitl: dev episode flown")
+    perf.add_argument("--speed", type=float, default=3.0, help="perf sitl: autopilot speed-up")
     perf.set_defaults(func=cmd_perf)
 
     eps = sub.add_parser("episodes", help="generate or inspect episode sets")
@@ -282,15 +401,44 @@ def build_parser() -> argparse.ArgumentParser:
     gcs.add_argument("--vehicle-id", default="uav1")
     gcs.add_argument("--host", default="127.0.0.1")
     gcs.add_argument("--port", type=int, default=8080)
-    gcs.add_argument(
-        "--key-env", default="AEROBELIEF_COMMAND_KEY", help="env var holding the command HMAC key"
-    )
+    gcs.add_argument("--key-env", default="AEROBELIEF_CMD_KEY", help="env var holding the command HMAC key")
     gcs.set_defaults(func=cmd_gcs)
 
     rp = sub.add_parser("replay", help="render a flight or benchmark episode as PNG frames (and MP4)")
     rp.add_argument("flightdir", help="a flight directory or an episode record JSON")
     rp.add_argument("--out", required=True)
     rp.set_defaults(func=cmd_replay)
+
+    sitl = sub.add_parser("sitl", help="one dev episode through MAVSDK against the simulated autopilot")
+    sitl.add_argument("--mission", default=None, help="mission YAML (default: the embedded defaults)")
+    sitl.add_argument("--speed", type=float, default=3.0, help="autopilot physics speed-up (<= 5)")
+    sitl.add_argument("--out", default="runs/sitl", help="flight logs go to OUT/<episode>-<time>/")
+    sitl.add_argument("--episode-index", type=int, default=None, help="dev episode (default: the demo's)")
+    sitl.add_argument("--broker", default=None, help="ground-station link, mqtt://host:port")
+    sitl.add_argument("--gcs-port", type=int, default=0, help="also stream MAVLink to QGroundControl here")
+    add_model_options(sitl)
+    sitl.set_defaults(func=cmd_sitl)
+
+    fly = sub.add_parser("fly", help="one mission against any autopilot (PX4 hardware or SITL)")
+    fly.add_argument(
+        "--connect",
+        default=None,
+        help="udpin://0.0.0.0:14540 or serial:///dev/ttyACM0:921600 (default: extra.flight.vehicle)",
+    )
+    fly.add_argument("--mission", required=True, help="mission YAML (extra.cameras, extra.flight)")
+    fly.add_argument("--out", default="runs/fly", help="flight logs go to OUT/<name>-<time>/")
+    fly.add_argument("--broker", default=None, help="ground-station link, mqtt://host:port")
+    add_model_options(fly)
+    fly.set_defaults(func=cmd_fly)
+
+    doctor = sub.add_parser("doctor", help="check link, cameras, model, broker, renderer, packages")
+    doctor.add_argument("--connect", default=None, help="autopilot link to listen on for a heartbeat")
+    doctor.add_argument("--mission", default=None)
+    doctor.add_argument("--broker", default=None, help="mqtt://host:port")
+    doctor.add_argument("--endpoint", default=None, help="OpenAI-compatible base URL")
+    doctor.add_argument("--model", default=None, help="model the endpoint must serve")
+    doctor.add_argument("--timeout", type=float, default=5.0, help="seconds per check")
+    doctor.set_defaults(func=cmd_doctor)
 
     demo = sub.add_parser("demo", help="one dev episode on the kinematic vehicle")
     demo.add_argument("--agent", default="aerobelief")

@@ -643,3 +643,23 @@ class MavsdkVehicle:
             self._executing = False
             self.note_decision()
         return result(completed, note)
+
+    async def turn_to(self, yaw_deg: float) -> Pose:
+        """Turn on the spot to heading ``yaw_deg`` (offboard, entered if needed); the pose reached, or
+        VehicleError when the turn does not complete (crash, failsafe, timeout)."""
+        self._need_monitor()
+        self.note_decision()
+        if not self._expect_offboard:
+            await self.start_offboard()
+        here = self.pose()
+        self._executing = True
+        try:
+            completed, note = await self._fly_to(
+                Pose(here.north_m, here.east_m, here.down_m, wrap_deg(yaw_deg))
+            )
+        finally:
+            self._executing = False
+            self.note_decision()
+        if not completed:
+            raise VehicleError(f"turn to {yaw_deg:.1f} deg: {note}")
+        return self.pose()

@@ -8,10 +8,21 @@ import sys
 from pathlib import Path
 
 from sim.autopilot.config import AutopilotConfig
+from sim.autopilot.scene import SceneCollisionConfig, load_scene_obstacles
 from sim.autopilot.server import SitlAutopilot, install_signal_handlers
 
 
-def parse_args(argv: list[str] | None = None) -> AutopilotConfig:
+def _origin(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    try:
+        if len(parts) == 3:
+            return float(parts[0]), float(parts[1]), float(parts[2])
+    except ValueError:
+        pass
+    raise argparse.ArgumentTypeError(f"{text!r}: expected NORTH_M,EAST_M,UP_M (three numbers)")
+
+
+def parse_args(argv: list[str] | None = None) -> tuple[AutopilotConfig, SceneCollisionConfig | None]:
     d = AutopilotConfig()
     ap = argparse.ArgumentParser(prog="python -m sim.autopilot", description=__doc__)
     ap.add_argument("--airframe", default=d.airframe, help="airframes/<name>.yaml (aerobelief_quad, F450)")
@@ -31,8 +42,21 @@ def parse_args(argv: list[str] | None = None) -> AutopilotConfig:
     ap.add_argument("--home-alt", type=float, default=d.fdm.origin_alt_m, help="home altitude AMSL (m)")
     ap.add_argument("--tlog", type=Path, default=None, help="write all MAVLink traffic to this .tlog")
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="override a parameter")
+    ap.add_argument(
+        "--scene-seed", type=int, default=None, help="collide with this generated scene (with --scene-kind)"
+    )
+    ap.add_argument("--scene-kind", default=None, help="kind of the scene (city_street, park, ...)")
+    ap.add_argument(
+        "--scene-origin",
+        type=_origin,
+        default=(0.0, 0.0, 0.0),
+        metavar="N,E,UP",
+        help="scene-frame position of home (metres; UP = the ground height there)",
+    )
     ap.add_argument("-v", "--verbose", action="store_true")
     a = ap.parse_args(argv)
+    if (a.scene_seed is None) != (a.scene_kind is None):
+        ap.error("--scene-seed and --scene-kind go together")
     params = d.params.model_dump()
     for item in a.param:
         name, sep, value = item.partition("=")
@@ -44,7 +68,13 @@ def parse_args(argv: list[str] | None = None) -> AutopilotConfig:
         format="%(asctime)s sitl[%(process)d] %(message)s",
         stream=sys.stderr,
     )
-    return AutopilotConfig.model_validate(
+    scene = None
+    if a.scene_seed is not None:
+        n, e, up = a.scene_origin
+        scene = SceneCollisionConfig(
+            seed=a.scene_seed, kind=a.scene_kind, origin_north_m=n, origin_east_m=e, origin_up_m=up
+        )
+    config = AutopilotConfig.model_validate(
         {
             **d.model_dump(),
             "airframe": a.airframe,
@@ -65,10 +95,19 @@ def parse_args(argv: list[str] | None = None) -> AutopilotConfig:
             "params": params,
         }
     )
+    return config, scene
 
 
 def main(argv: list[str] | None = None) -> int:
-    autopilot = SitlAutopilot(parse_args(argv))
+    config, scene = parse_args(argv)
+    obstacles = load_scene_obstacles(scene) if scene is not None else None
+    autopilot = SitlAutopilot(config, obstacle_check=obstacles)
+    if obstacles is not None:
+        obstacles.bind(autopilot.core)
+        c = obstacles.config
+        logging.getLogger("sim.autopilot").info(
+            "scene collisions: %s seed %d, home at scene (%.2f, %.2f, %.2f)", c.kind, c.seed, *c.origin
+        )
     install_signal_handlers(autopilot)
     autopilot.run()
     return 0

@@ -1,0 +1,249 @@
+"""``aerobelief doctor``: is this machine ready to fly? One line per check, OK or FAIL with what to do.
+
+Checks, each bounded by a timeout: the autopilot link (a heartbeat), the cameras of a mission (real ones
+open and deliver a frame; simulated ones render), the model backend (``GET <endpoint>/models``), the
+broker (an MQTT connect), the headless EGL renderer, and the Debian packages the stack uses. A check
+without its input (no ``--connect``, no ``--endpoint``, ...) is skipped and says so.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import shutil
+import subprocess
+import time
+import urllib.error
+import urllib.request
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass
+from typing import Literal
+
+from companion.config import MissionConfig
+
+Status = Literal["OK", "FAIL", "SKIP"]
+
+REQUIRED_PACKAGES: tuple[str, ...] = ("libegl1", "libgl1", "libegl-mesa0")
+"""Debian packages of the headless renderer (simulated cameras)."""
+OPTIONAL_PACKAGES: tuple[str, ...] = ("mosquitto", "chromium", "openssl")
+"""A local broker, the ground-station browser test, TLS certificates: reported, never a failure."""
+
+
+@dataclass(frozen=True, slots=True)
+class Check:
+    name: str
+    status: Status
+    detail: str
+    hint: str = ""
+    """What to do about a failure."""
+
+    def line(self) -> str:
+        text = f"{self.status:<4} {self.name:<9} {self.detail}"
+        return f"{text}\n     -> {self.hint}" if self.status == "FAIL" and self.hint else text
+
+
+def _skip(name: str, why: str) -> Check:
+    return Check(name, "SKIP", why)
+
+
+async def check_link(url: str | None, timeout_s: float) -> Check:
+    """A heartbeat from an autopilot on ``url`` within ``timeout_s``."""
+    if not url:
+        return _skip("link", "no --connect URL given")
+    from companion.vehicle.mavsdk_vehicle import MavsdkVehicle, VehicleError
+
+    vehicle = MavsdkVehicle()
+    t0 = time.monotonic()
+    try:
+        await vehicle.connect(url, timeout_s=timeout_s)
+    except VehicleError as err:
+        return Check(
+            "link",
+            "FAIL",
+            str(err),
+            "is the autopilot on and sending to this port? PX4 SITL and `python -m sim.autopilot` send to "
+            "udp 14540 by default; a serial link wants serial:///dev/ttyACM0:921600 and read access",
+        )
+    finally:
+        await vehicle.close()
+    return Check("link", "OK", f"autopilot heartbeat on {url} after {time.monotonic() - t0:.1f} s")
+
+
+async def check_cameras(mission: MissionConfig | None, timeout_s: float) -> Check:
+    """Real cameras open and give a frame each; simulated ones render one view set."""
+    if mission is None:
+        return _skip("cameras", "no --mission given")
+    from companion.flight import OpenCvCameraRig, cameras_config
+    from companion.types import VIEW_NAMES
+
+    cams = cameras_config(mission)
+    if cams.source == "sim":
+        return await asyncio.to_thread(_check_sim_cameras, mission, cams.split, cams.episode_index)
+    assert cams.opencv is not None
+    rig = OpenCvCameraRig(cams.opencv, mission.cameras.hfov_deg, mission.cameras.rgb_size)
+    try:
+        problems = {k: v for k, v in (await asyncio.to_thread(rig.open)).items() if v is not None}
+        for name in VIEW_NAMES:
+            if name in problems:
+                continue
+            try:
+                await rig.read_frame(name)
+            except (TimeoutError, RuntimeError) as err:
+                problems[name] = str(err) or f"no frame within {cams.opencv.read_timeout_s:.1f} s"
+    finally:
+        rig.close()
+    if problems:
+        return Check(
+            "cameras",
+            "FAIL",
+            "; ".join(f"{k}: {v}" for k, v in problems.items()),
+            "check the device paths / pipelines in extra.cameras.opencv.views (v4l2-ctl --list-devices; "
+            "gst-launch-1.0 with the same pipeline)",
+        )
+    return Check(
+        "cameras",
+        "OK",
+        "four OpenCV sources deliver frames (no depth: `fly` does not fly with them yet, see README)",
+    )
+
+
+def _check_sim_cameras(mission: MissionConfig, split: str, index: int) -> Check:
+    from sim.sitl import SimWorld, split_episode
+
+    try:
+        world = SimWorld.for_episode(split_episode(index, split), mission, rgb=False)
+    except Exception as err:  # any failure to build the world is what this check reports
+        return Check("cameras", "FAIL", f"simulated cameras: {err}", "see the EGL check below")
+    try:
+        from companion.types import Pose
+
+        views = asyncio.run(world.rig.capture(Pose(0.0, 0.0, -world.start_agl_m, 0.0)))
+    finally:
+        world.close()
+    return Check(
+        "cameras", "OK", f"simulated cameras render {len(views.frames)} views ({split} episode {index})"
+    )
+
+
+def _get_models(endpoint: str, timeout_s: float) -> list[str]:
+    url = endpoint.rstrip("/") + "/models"
+    with urllib.request.urlopen(url, timeout=timeout_s) as response:
+        data = json.loads(response.read())
+    return [str(m.get("id")) for m in data.get("data", []) if isinstance(m, dict)]
+
+
+async def check_model(endpoint: str | None, model: str | None, timeout_s: float) -> Check:
+    """An OpenAI-compatible server answers ``GET /models`` (and lists ``model`` when one is named)."""
+    if not endpoint:
+        return _skip("model", "no --endpoint given (and the mission names none)")
+    try:
+        models = await asyncio.to_thread(_get_models, endpoint, timeout_s)
+    except (urllib.error.URLError, OSError, ValueError) as err:
+        return Check(
+            "model",
+            "FAIL",
+            f"GET {endpoint.rstrip('/')}/models: {err}",
+            "start the server (vllm serve MODEL / ollama serve / llama-server) and pass its base URL "
+            "ending in /v1",
+        )
+    if model and model not in models:
+        return Check(
+            "model",
+            "FAIL",
+            f"{endpoint} serves {', '.join(models) or 'no models'}, not {model}",
+            "pass --model with one of the served names, or serve that model",
+        )
+    return Check("model", "OK", f"{endpoint} serves {', '.join(models) or 'models (unnamed)'}")
+
+
+async def check_broker(url: str | None, timeout_s: float) -> Check:
+    """An MQTT connect to the broker within ``timeout_s``."""
+    if not url:
+        return _skip("broker", "no --broker URL given (and the mission names none)")
+    import aiomqtt
+
+    from companion.telemetry.config import LinkConfig
+    from companion.telemetry.publisher import make_client
+
+    try:
+        link = LinkConfig.from_url(url, vehicle_id="doctor", timeout_s=timeout_s)
+        async with asyncio.timeout(timeout_s), make_client(link):
+            pass
+    except (aiomqtt.MqttError, TimeoutError, OSError, ValueError) as err:
+        return Check(
+            "broker",
+            "FAIL",
+            f"{url}: {err or 'no answer'}",
+            "start the broker (Debian: apt-get install mosquitto; systemctl start mosquitto) and check "
+            "host, port, user and TLS options of the URL",
+        )
+    return Check("broker", "OK", f"connected to {url}")
+
+
+def check_egl() -> Check:
+    """A headless OpenGL context through EGL (the renderer of the simulated cameras)."""
+    try:
+        from sim.render.gl_backend import create_gl_context
+
+        ctx = create_gl_context()
+    except Exception as err:  # moderngl raises plain Exceptions for a missing EGL
+        return Check(
+            "egl",
+            "FAIL",
+            f"no headless EGL context: {err}",
+            f"apt-get install {' '.join(REQUIRED_PACKAGES)} (the embree backend still renders on the CPU)",
+        )
+    try:
+        renderer = ctx.info.get("GL_RENDERER", "?")
+    finally:
+        ctx.release()
+    return Check("egl", "OK", f"EGL context on {renderer}")
+
+
+def check_packages() -> Check:
+    if shutil.which("dpkg-query") is None:
+        return _skip("packages", "not a Debian system (no dpkg-query)")
+
+    def installed(pkg: str) -> bool:
+        result = subprocess.run(
+            ["dpkg-query", "-W", "-f=${Status}", pkg], capture_output=True, text=True, check=False
+        )
+        return result.returncode == 0 and "install ok installed" in result.stdout
+
+    missing = [p for p in REQUIRED_PACKAGES if not installed(p)]
+    optional = [p for p in OPTIONAL_PACKAGES if not installed(p)]
+    note = f" (optional, missing: {', '.join(optional)})" if optional else ""
+    if missing:
+        return Check(
+            "packages", "FAIL", f"missing {', '.join(missing)}{note}", f"apt-get install {' '.join(missing)}"
+        )
+    return Check("packages", "OK", f"{', '.join(REQUIRED_PACKAGES)} installed{note}")
+
+
+async def run_doctor(
+    connect: str | None = None,
+    mission: MissionConfig | None = None,
+    broker: str | None = None,
+    endpoint: str | None = None,
+    model: str | None = None,
+    timeout_s: float = 5.0,
+) -> list[Check]:
+    """Every check, in order; the link, model and broker default to what the mission names."""
+    if mission is not None:
+        from companion.flight import flight_config, telemetry_config
+
+        endpoint = endpoint or mission.perception.endpoint
+        model = model or mission.perception.model
+        broker = broker or telemetry_config(mission).broker_url
+        vehicle = flight_config(mission).vehicle
+        if "connection_url" in vehicle.model_fields_set:  # only a link the mission names explicitly
+            connect = connect or vehicle.connection_url
+    checks: list[Callable[[], Awaitable[Check]]] = [
+        lambda: check_link(connect, timeout_s),
+        lambda: check_cameras(mission, timeout_s),
+        lambda: check_model(endpoint, model, timeout_s),
+        lambda: check_broker(broker, timeout_s),
+    ]
+    results = [await c() for c in checks]
+    results += [await asyncio.to_thread(check_egl), await asyncio.to_thread(check_packages)]
+    return results

@@ -1,0 +1,3 @@
+from mqtt.fixtures import broker, link, own_broker, vehicle_id
+
+__all__ = ["broker", "link", "own_broker", "vehicle_id"]
