@@ -196,15 +196,13 @@ class _SafeExplorer:
             feasible_actions=tuple(Action),
         )
         proposal = PlannerDecision(action, reason, source)
-        if action is Action.STOP:
-            # These baselines stop on their own rule: only the motion safety of the backbone applies.
-            self._history.append(inp.pose)
-            self._actions.append(action)
-            return Decision(action, reason, proposal, None, ctx.observations, coverage_fraction=covered)
-        ex = self.backbone.filter(proposal, ctx, inp.views)
+        # These baselines stop on their own rule: only the motion safety of the backbone applies.
+        ex = None if action is Action.STOP else self.backbone.filter(proposal, ctx, inp.views)
+        executed = action if ex is None else ex.action
         self._history.append(inp.pose)
-        self._actions.append(ex.action)
-        return Decision(ex.action, ex.reason, proposal, ex, ctx.observations, coverage_fraction=covered)
+        self._actions.append(executed)
+        why = reason if ex is None else ex.reason
+        return Decision(executed, why, proposal, ex, ctx.observations, coverage_fraction=covered)
 
 
 class FrontierAgent(_SafeExplorer):

@@ -159,8 +159,13 @@ class TerminationShares:
         return {k: (sum(r["termination"] == k for r in records) / n if n else 0.0) for k in TERMINATIONS}
 
 
-def summarize(agent: str, records: Iterable[Record], wall_s: float) -> dict[str, Any]:
-    """The summary.json of one agent, computed from its (non-error) records only."""
+def summarize(
+    agent: str, records: Iterable[Record], wall_s: float, episodes_run: int | None = None
+) -> dict[str, Any]:
+    """The summary.json of one agent, computed from its (non-error) records only.
+
+    ``episodes_per_s`` counts the episodes run in ``wall_s`` (``episodes_run``, e.g. after a resume),
+    all finished records when not given."""
     records = list(records)
     done = [r for r in records if r.get("termination") in TERMINATIONS]
     errors = sum(1 for r in records if r.get("termination") == "error")
@@ -191,5 +196,7 @@ def summarize(agent: str, records: Iterable[Record], wall_s: float) -> dict[str,
         "termination": TerminationShares().compute(done),
         "by_size": by_size,
         "wall_s": wall_s,
-        "episodes_per_s": (len(done) / wall_s) if wall_s > 0 else 0.0,
+        "episodes_per_s": ((len(done) if episodes_run is None else episodes_run) / wall_s)
+        if wall_s > 0
+        else 0.0,
     }

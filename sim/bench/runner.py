@@ -357,7 +357,7 @@ def run_bench(
         wall_s = time.monotonic() - t0
         ids = {e.episode_id for e in episodes}
         records = [r for r in load_records(out_dir, agent) if r["episode_id"] in ids]
-        summary = summarize(agent, records, wall_s)
+        summary = summarize(agent, records, wall_s, episodes_run=len(todo))
         summary["episodes_run"] = len(todo)
         write_json_atomic(out_dir / agent / "summary.json", summary)
         summaries[agent] = summary

@@ -56,6 +56,7 @@ def test_records_summary_and_resume(tmp_path: Path, episodes) -> None:
     # Resume skips what is on disk.
     again = run_bench(["aerobelief"], episodes, tmp_path, MISSION, resume=True, progress=False)
     assert again.summaries["aerobelief"]["episodes_run"] == 0
+    assert again.summaries["aerobelief"]["episodes_per_s"] == 0.0  # the rate counts this run only
     assert again.summaries["aerobelief"]["sr"] == s["sr"]
 
 
