@@ -39,6 +39,10 @@ SPLIT_SEEDS: dict[str, int] = {"dev": 20_260_000, "test": 20_270_000}
 EPISODES_PER_SCENE = 25
 START_ALTITUDE_AGL_M = (8.0, 14.0)
 START_CLEARANCE_M = 1.5
+START_TERRAIN_MARGIN_M = 8.0
+START_TRIES = 40
+"""Start positions drawn per target before the one nearest the wanted distance is taken."""
+"""A start keeps this distance inside the rendered terrain (the views from it see ground, not void)."""
 SEARCH_HALF_EXTENT_M = 50.0
 _SIZE_RE = re.compile(
     r"^\s*(small|mid|big|large|medium)\s*\(\s*([\d.]+)\s*\*\s*([\d.]+)\s*=\s*([\d.]+)\s*squares\s*\)\s*$"
@@ -256,21 +260,26 @@ def _episodes_for_scene(seed: int, kind: str, first_index: int, count: int, pref
         target = (tn, te, -0.5 * (top + base))
         want = _quantile_to_distance(float(rng.uniform()))
         best: tuple[float, Pose, float] | None = None
-        for _ in range(12):
+        # Start draws come from their own stream: how many tries a target takes leaves the next
+        # targets and distances unchanged.
+        tries = np.random.default_rng(np.random.PCG64([seed, 8, attempts]))
+        for _ in range(START_TRIES):
             # Aim the horizontal offset so that the 3-D distance lands near the wanted geodesic.
-            alt = float(rng.uniform(*START_ALTITUDE_AGL_M))
+            alt = float(tries.uniform(*START_ALTITUDE_AGL_M))
             # The wanted distance is geodesic, which runs ~8 % over the straight line in these scenes.
             start_up = float(scene.ground_up_m(tn, te)) + alt
             horiz = math.sqrt(max((want / 1.08) ** 2 - (start_up + target[2]) ** 2, 0.0))
-            dn, de = _offset_in_box(horiz, SEARCH_HALF_EXTENT_M - 2.0, rng)
+            dn, de = _offset_in_box(horiz, SEARCH_HALF_EXTENT_M - 2.0, tries)
             sn, se = tn - dn, te - de
+            if max(abs(sn), abs(se)) > scene.half_extent_m - START_TERRAIN_MARGIN_M:
+                continue
             sd = -(float(scene.ground_up_m(sn, se)) + alt)
             if not collider.point_clear(sn, se, sd, START_CLEARANCE_M):
                 continue
             geo = occupancy.geodesic_distance_m((sn, se, sd), target)
             if not math.isfinite(geo):
                 continue
-            pose = Pose(sn, se, sd, round(float(rng.uniform(-180.0, 180.0)), YAW_DECIMALS))
+            pose = Pose(sn, se, sd, round(float(tries.uniform(-180.0, 180.0)), YAW_DECIMALS))
             err = abs(geo - want)
             if best is None or err < abs(best[0] - want):
                 best = (geo, pose, err)

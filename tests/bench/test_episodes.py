@@ -6,7 +6,13 @@ from pathlib import Path
 
 import pytest
 
-from sim.bench.episodes import episode_stats, generate_episodes, read_episodes, write_episodes
+from sim.bench.episodes import (
+    START_TERRAIN_MARGIN_M,
+    episode_stats,
+    generate_episodes,
+    read_episodes,
+    write_episodes,
+)
 from sim.world.collision import SceneCollider
 from sim.world.generator import generate_scene
 
@@ -35,6 +41,13 @@ def test_feasible(dev200) -> None:
         assert abs(e.target_ned[0] - s.north_m) <= 50.0 and abs(e.target_ned[1] - s.east_m) <= 50.0
         assert scenes[key].point_clear(s.north_m, s.east_m, s.down_m, 1.0)
         assert e.geodesic_distance_m >= e.euclidean_distance_m - 2.0  # one voxel of slack
+
+
+def test_every_start_is_over_the_rendered_terrain(dev200) -> None:
+    half_m = generate_scene(dev200[0].scene_seed, dev200[0].scene_kind).half_extent_m
+    for e in dev200:
+        s = e.start_pose
+        assert max(abs(s.north_m), abs(s.east_m)) <= half_m - START_TERRAIN_MARGIN_M, e.episode_id
 
 
 @pytest.mark.slow
