@@ -173,8 +173,13 @@ def cmd_gcs(args: argparse.Namespace) -> int:
     import asyncio
 
     from companion.gcs.server import serve_gcs
+    from companion.telemetry.config import CommandConfig
 
-    key = os.environ.get(args.key_env, "").encode() or None
+    try:
+        key: bytes | None = CommandConfig(key_env=args.key_env).load_key()
+    except ValueError as err:
+        print(f"warning: {err}; the command buttons are off", file=sys.stderr)
+        key = None
     with contextlib.suppress(KeyboardInterrupt):
         asyncio.run(
             serve_gcs(

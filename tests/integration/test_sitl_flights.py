@@ -411,5 +411,7 @@ def test_sitl_with_a_broker_publishes_and_obeys_an_abort_from_the_ground(
     replies = {(r.nonce, r.result.value) for r in (m.parsed() for m in ground.of("cmd/abort/reply"))}
     assert len(replies) == 1 and replies.pop()[1] == "accepted"
     assert ground.of("telemetry/pose") and ground.of("state/views") and ground.of("state/belief")
-    phases = [m.parsed().data["to"] for m in ground.of("events") if m.parsed().kind == "phase"]
+    # Events too are at least once: deduplicate on (session_id, seq).
+    events = {(e.session_id, e.seq): e for e in (m.parsed() for m in ground.of("events"))}
+    phases = [e.data["to"] for _, e in sorted(events.items()) if e.kind == "phase"]
     assert phases[-2:] == ["landing", "landed"]
