@@ -178,6 +178,7 @@ class AeroBeliefAgent:
             guidance=guidance,
             coverage=CoverageStats(covered, gain_m2, self._steps_since_gain),
             feasible_actions=tuple(a for a in Action if a not in blocked),
+            lookalike_places=self.backbone.lookalike_places(),
         )
         set_maps = getattr(self.planner, "set_maps", None)
         if set_maps is not None and abl.dual_layer:

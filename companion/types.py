@@ -232,6 +232,12 @@ class ViewObservation:
     def can_support_stop(self) -> bool:
         return self.parse_status in (ParseStatus.OK, ParseStatus.REPAIRED) and self.match.is_target_specific
 
+    @property
+    def claims_target(self) -> bool:
+        """Whether the model claimed the target in this view, whatever qualification made of it."""
+        raw = self.raw_match if self.raw_match is not None else self.match
+        return self.parse_status in (ParseStatus.OK, ParseStatus.REPAIRED) and raw.is_target_specific
+
     @staticmethod
     def empty(view: str, status: ParseStatus = ParseStatus.FALLBACK) -> ViewObservation:
         """The safe observation used when a backend fails: no match, never stop-ready."""

@@ -38,10 +38,13 @@ class QualificationConfig(StrictModel):
     """Scene-context conflict: a target-level claim in a view with eta below this is qualified."""
     suppressive_dominance_ratio: float = Field(default=1.0, gt=0)
     """Scene-context conflict: also when matched suppressive contexts exceed this times the supportive."""
-    min_verification_share_exact: float = Field(default=0.6, ge=0, le=1)
-    """Core verification: share of q's verification cues an exact claim must meet."""
-    min_verification_share_strong: float = Field(default=0.3, ge=0, le=1)
-    """Core verification: share of q's verification cues a strong-semantic claim must meet."""
+    min_verification_share_exact: float = Field(default=1.0, ge=0, le=1)
+    """Core verification: share of q's verification cues an exact claim must meet (1.0: all)."""
+    min_verification_share_strong: float = Field(default=0.75, ge=0, le=1)
+    """Core verification: share of q's verification cues a strong-semantic claim must meet (0.75: all
+    of two or three cues, three of four). Stricter than the paper needs: a look-alike meets some cues
+    by chance, and a claim kept out of the evidence layer still counts in the backbone's look-alike
+    statistics, so the strictness costs no stop precision."""
     ambiguous_role_is_mismatch: bool = True
     """Part-whole mismatch: treat an ambiguous role behind a target-level claim as a mismatch."""
 

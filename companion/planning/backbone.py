@@ -152,6 +152,7 @@ class ExecutionBackbone:
         self._regulation_pause_until = -1
         self._last_avoid: tuple[int, Action] | None = None
         self._claims: list[tuple[int, tuple[float, float, float], float | None]] = []
+        self._lookalikes: list[tuple[float, float]] = []
 
     # ---- feasibility -----------------------------------------------------------------------------
 
@@ -519,16 +520,19 @@ class ExecutionBackbone:
         return checks[0]
 
     def _remember_claims(self, ctx: PlannerContext, views: ViewSet) -> None:
-        """Keep the depth-located world point of every current qualified target-specific claim."""
+        """Keep the depth-located world point of every current target claim, qualified or not: how
+        often claims at a place meet the cue is what tells a look-alike, and qualification removes
+        exactly the claims that do not."""
         horizon = ctx.step - self.config.stop_corroboration_window_steps
         # Idempotent per step: a second look at the same step replaces that step's claims.
         self._claims = [c for c in self._claims if horizon < c[0] != ctx.step]
         for obs in ctx.observations:
             frame = views.frames.get(obs.view)
-            if obs.can_support_stop and frame is not None:
+            if obs.claims_target and frame is not None:
                 measured = self._depth_range(obs, frame, ctx.pose)
                 if measured is not None:
                     self._claims.append((ctx.step, measured[2], self._cue_share(obs)))
+        self._judge_places()
 
     def _corroboration(self, point: tuple[float, float, float]) -> tuple[int, float]:
         """Distinct recent steps whose claims near ``point`` met the cue, and the share of claims
@@ -537,6 +541,36 @@ class ExecutionBackbone:
         near = [(s, share) for s, p, share in self._claims if math.dist(p, point) <= r]
         verified = [s for s, share in near if share is None or share >= self.config.stop_min_cue_share]
         return len(set(verified)), (len(verified) / len(near) if near else 0.0)
+
+    def lookalike_places(self) -> tuple[tuple[float, float], ...]:
+        """(north_m, east_m) of the places found to be look-alikes so far (see ``_judge_places``)."""
+        return tuple(self._lookalikes)
+
+    def _judge_places(self) -> None:
+        """Mark and unmark look-alike places from the recent claims.
+
+        A claim with at least ``lookalike_min_claims`` recent claims within the corroboration radius
+        is a judged place: fewer than ``stop_min_verified_share`` of them meeting the cue marks it a
+        look-alike (a stop there would be refused as one), at least that share clears a mark nearby.
+        Marks outlive the window: the UAV leaves, the evidence there stays."""
+        cfg = self.config
+        if len(self._claims) < cfg.lookalike_min_claims:
+            return
+        r = cfg.stop_corroboration_radius_m
+        points = np.array([p for _, p, _ in self._claims])
+        verified = np.array([s is None or s >= cfg.stop_min_cue_share for _, _, s in self._claims])
+        near = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2) <= r
+        count = near.sum(axis=1)
+        share = (near & verified[None, :]).sum(axis=1) / count
+        judged = count >= cfg.lookalike_min_claims
+        for i in np.flatnonzero(judged & (share >= cfg.stop_min_verified_share)):
+            n, e = float(points[i, 0]), float(points[i, 1])
+            self._lookalikes = [(pn, pe) for pn, pe in self._lookalikes if math.hypot(n - pn, e - pe) > r]
+        flagged = np.flatnonzero(judged & (share < cfg.stop_min_verified_share))
+        for i in flagged[np.argsort(-count[flagged], kind="stable")]:
+            n, e = float(points[i, 0]), float(points[i, 1])
+            if all(math.hypot(n - pn, e - pe) > r for pn, pe in self._lookalikes):
+                self._lookalikes.append((n, e))
 
     def _cue_share(self, obs: ViewObservation) -> float | None:
         if self.cue is None or not self.cue.verification_cues:

@@ -139,9 +139,10 @@ class ExecutionConfig(StrictModel):
     stop_hotspot_fov_tolerance_deg: float = Field(10.0, ge=0)
     """A hotspot must lie within the claiming view's field of view widened by this."""
     stop_corroboration_steps: int = Field(2, ge=1)
-    """A stop needs qualified target-specific claims from at least this many distinct steps (the
-    current one included) whose depth-located world points lie within stop_corroboration_radius_m:
-    a single-view hallucination or a passing confuser claim cannot end the episode."""
+    """A stop needs target claims meeting the cue's core verification cues (qualified or not) from at
+    least this many distinct steps (the current one included) whose depth-located world points lie
+    within stop_corroboration_radius_m: a single-view hallucination or a passing confuser claim
+    cannot end the episode."""
     stop_corroboration_radius_m: float = Field(6.0, gt=0)
     """Claims this close (3-D, metres) to the stop claim's world point corroborate it."""
     stop_corroboration_window_steps: int = Field(20, ge=1)
@@ -149,6 +150,10 @@ class ExecutionConfig(StrictModel):
     stop_min_verified_share: float = Field(0.6, ge=0, le=1)
     """Of all recent claims near the stop claim's point, at least this share must meet the cue's
     core verification cues: the target is verified in most of its claims, a look-alike in few."""
+    lookalike_min_claims: int = Field(4, ge=1)
+    """A place holding at least this many recent claims (within stop_corroboration_radius_m, in the
+    corroboration window) of which fewer than stop_min_verified_share met the cue, so that a stop
+    there would be refused as a look-alike, is reported to the planner, which stops pursuing it."""
     stop_min_cue_share: float = Field(1.0, ge=0, le=1)
     """With a target cue, the stopping observation must meet at least this share of its core
     verification cues (the shared target-verification criteria of `app:backbone`)."""

@@ -71,6 +71,8 @@ class PlannerContext:
     guidance: RegionalGuidance | None
     coverage: CoverageStats
     feasible_actions: tuple[Action, ...]
+    lookalike_places: tuple[tuple[float, float], ...] = ()
+    """(north_m, east_m) of places whose claims mostly fail the cue's verification (look-alikes)."""
     notes: tuple[str, ...] = field(default_factory=tuple)
 
 

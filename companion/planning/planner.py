@@ -78,13 +78,16 @@ class PlannerConfig(StrictModel):
     visited_centroid_min_m: float = Field(default=2.0, ge=0)
     """Fallback: the visited centroid steers the turn only when at least this far away."""
     default_turn: Literal[Action.ROTATE_LEFT, Action.ROTATE_RIGHT] = Action.ROTATE_RIGHT
+    """Deterministic tie-break for the turn side when nothing else decides."""
     climb_over_max_agl_m: float = Field(default=30.0, gt=0)
     """When forward is blocked the planner climbs over the obstacle while below this height."""
-    hotspot_patience_steps: int = Field(default=20, ge=1)
-    """Steps spent on one evidence hotspot without a verified stop before it is dismissed."""
+    hotspot_patience_steps: int = Field(default=30, ge=1)
+    """Steps spent on one evidence hotspot without a verified stop before it is dismissed (a hotspot
+    reached at stop height whose views show nothing target-specific is dismissed at once)."""
+    hotspot_switch_margin: float = Field(default=0.15, ge=0)
+    """The pursued evidence hotspot is kept unless the best one scores this much more."""
     hotspot_dismiss_radius_m: float = Field(default=8.0, gt=0)
     """Evidence hotspots within this distance of a dismissed one are not pursued again."""
-    """Deterministic tie-break for the turn side when nothing else decides."""
 
 
 class Planner(Protocol):
@@ -264,29 +267,66 @@ class StructuredPlanner:
         return _Intent(rot, side, f"{what} at {bearing_deg:+.0f} deg: turn towards it")
 
     def _evidence_rule(self, ctx: PlannerContext) -> _Intent | None:
+        self._dismiss_lookalikes(ctx.lookalike_places)
         stop_alt = self.config.stop_altitude_agl_m.of(ctx.target.size_class)
         above_stop_alt = ctx.altitude_agl_m > stop_alt + self.steps.vertical_m / 2.0
-        for h in sorted((h for h in ctx.hotspots if self._is_evidence(ctx, h)), key=_hotspot_key):
-            if self._dismissed_at(h.north_m, h.east_m):
-                continue
+        candidates = [
+            h
+            for h in sorted(ctx.hotspots, key=_hotspot_key)
+            if self._is_evidence(ctx, h) and not self._dismissed_at(h.north_m, h.east_m)
+        ]
+        while candidates:
+            h = self._committed(candidates)
+            candidates.remove(h)
             dist = ctx.pose.horizontal_distance_to(h.north_m, h.east_m)
             what = f"evidence hotspot (score {h.score:.2f}, {dist:.0f} m)"
             if self._pursue(h, ctx.step):
-                what += f", dismissed after {self.config.hotspot_patience_steps} steps without a stop"
                 continue
             if dist > self.config.hotspot_arrival_m:
                 return self._head_to(ctx, ctx.pose.bearing_to_deg(h.north_m, h.east_m), what)
             if above_stop_alt:
                 return _Intent(Action.DESCEND, 0, f"{what} reached: descend towards {stop_alt:.0f} m")
-            # Reached and already low: the views there tell; try the next hypothesis.
+            # Reached and low, and no current view shows anything target-specific (rules 1 and 2 come
+            # first): the place has been looked at and the target is not there.
+            self._dismiss()
         return None
+
+    def _committed(self, candidates: Sequence[Hotspot]) -> Hotspot:
+        """The hotspot under pursuit while it is still offered and not clearly beaten, else the best.
+
+        Several evidence cells of one object (or a target and its look-alike) trade places at the top
+        from step to step; switching with them turns the UAV back and forth and gets it nowhere."""
+        best = candidates[0]
+        if self._pursuit is None:
+            return best
+        pn, pe, _ = self._pursuit
+        r = self.config.hotspot_dismiss_radius_m
+        for h in candidates:
+            if math.hypot(h.north_m - pn, h.east_m - pe) <= r:
+                return h if best.score - h.score <= self.config.hotspot_switch_margin else best
+        return best
 
     def _dismissed_at(self, north_m: float, east_m: float) -> bool:
         r = self.config.hotspot_dismiss_radius_m
         return any(math.hypot(north_m - n, east_m - e) <= r for n, e in self._dismissed)
 
+    def _dismiss_lookalikes(self, places: Sequence[tuple[float, float]]) -> None:
+        """Places the backbone found claimed mostly without the cue's verification are look-alikes:
+        their evidence (which never fades) is not pursued again, now or after the UAV has left."""
+        r = self.config.hotspot_dismiss_radius_m
+        for n, e in places:
+            if not self._dismissed_at(n, e):
+                self._dismissed.append((n, e))
+            if self._pursuit is not None and math.hypot(self._pursuit[0] - n, self._pursuit[1] - e) <= r:
+                self._pursuit = None
+
+    def _dismiss(self) -> None:
+        if self._pursuit is not None:
+            self._dismissed.append((self._pursuit[0], self._pursuit[1]))
+            self._pursuit = None
+
     def _pursue(self, h: Hotspot, step: int) -> bool:
-        """Count the steps spent on the evidence hypothesis at ``h``; True once it is to be dismissed.
+        """Count the steps spent on the evidence hypothesis at ``h``; True once it is dismissed.
 
         The evidence layer never forgets, so a look-alike's hotspot would draw the UAV forever; the
         backbone's stop verification is what tells them apart, and it had its chances."""
@@ -295,8 +335,7 @@ class StructuredPlanner:
             self._pursuit = (h.north_m, h.east_m, step)
             return False
         if step - self._pursuit[2] >= self.config.hotspot_patience_steps:
-            self._dismissed.append((self._pursuit[0], self._pursuit[1]))
-            self._pursuit = None
+            self._dismiss()
             return True
         return False
 

@@ -246,15 +246,17 @@ def test_scene_conflict_from_low_eta() -> None:
 
 
 def test_insufficient_core_verification_exact_needs_more_than_strong() -> None:
-    one_of_three = ("red bodies",)
-    exact = run(well_supported(verification_cues_met=one_of_three))
+    # Four verification cues: exact needs all of them, strong semantic three.
+    cue = dataclasses.replace(HYDRANT, verification_cues=(*HYDRANT.verification_cues, "chained caps"))
+    three_of_four = HYDRANT.verification_cues
+    exact = run(well_supported(verification_cues_met=three_of_four), cue)
     assert exact.qualification == (QualificationReason.INSUFFICIENT_CORE_VERIFICATION,)
     assert exact.match is MatchType.WEAK_CONTEXTUAL
-    strong = run(well_supported(match=MatchType.STRONG_SEMANTIC, verification_cues_met=one_of_three))
+    strong = run(well_supported(match=MatchType.STRONG_SEMANTIC, verification_cues_met=three_of_four), cue)
     assert strong.match is MatchType.STRONG_SEMANTIC
     assert strong.qualification == ()
-    none_met = run(well_supported(match=MatchType.STRONG_SEMANTIC, verification_cues_met=()))
-    assert none_met.qualification == (QualificationReason.INSUFFICIENT_CORE_VERIFICATION,)
+    two = run(well_supported(match=MatchType.STRONG_SEMANTIC, verification_cues_met=three_of_four[:2]), cue)
+    assert two.qualification == (QualificationReason.INSUFFICIENT_CORE_VERIFICATION,)
 
 
 @pytest.mark.parametrize(

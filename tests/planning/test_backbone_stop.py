@@ -208,3 +208,57 @@ def test_with_a_cue_the_core_verification_cues_must_be_met() -> None:
     assert not half.passed and "look-alike" in half.reason
     ok = backbone.verify_stop(make_ctx(POSE, 6.0, step=12, target=BIG_TARGET, observations=[met]), views)
     assert ok.passed
+
+
+def test_a_place_claimed_mostly_without_the_cue_is_reported_as_a_look_alike() -> None:
+    views, uv = _truck_scene(8.0)
+    cue = TargetCue("cement truck", verification_cues=("rotating drum", "white cab"))
+    backbone = make_backbone(BIG_TARGET, cue=cue, lookalike_min_claims=3)
+    unverified = _claim(uv)
+    for step in range(2):
+        backbone.filter(
+            STOP, make_ctx(POSE, 6.0, step=step, target=BIG_TARGET, observations=[unverified]), views
+        )
+    assert backbone.lookalike_places() == ()  # too few claims to judge the place
+    backbone.filter(STOP, make_ctx(POSE, 6.0, step=2, target=BIG_TARGET, observations=[unverified]), views)
+    (place,) = backbone.lookalike_places()
+    assert math.hypot(place[0] - 8.0, place[1]) < 1.0  # on the truck's near face, 8 m ahead
+    # Claims that meet the cue lift the share there: the place is no longer a look-alike.
+    met = replace(unverified, verification_cues_met=("rotating drum", "white cab"))
+    for step in range(3, 8):
+        backbone.filter(STOP, make_ctx(POSE, 6.0, step=step, target=BIG_TARGET, observations=[met]), views)
+    assert backbone.lookalike_places() == ()
+
+
+def test_claims_that_qualification_demoted_still_count_at_their_place() -> None:
+    views, uv = _truck_scene(8.0)
+    cue = TargetCue("cement truck", verification_cues=("rotating drum", "white cab"))
+    backbone = make_backbone(BIG_TARGET, cue=cue, lookalike_min_claims=2)
+    demoted = replace(
+        _claim(uv), match=MatchType.WEAK_CONTEXTUAL, raw_match=MatchType.EXACT, stop_ready=False
+    )
+    for step in range(2):
+        backbone.filter(
+            STOP, make_ctx(POSE, 6.0, step=step, target=BIG_TARGET, observations=[demoted]), views
+        )
+    assert len(backbone.lookalike_places()) == 1
+    # A contextual match the model itself made is no target claim at all.
+    backbone.reset()
+    weak = replace(demoted, raw_match=None)
+    for step in range(2):
+        backbone.filter(STOP, make_ctx(POSE, 6.0, step=step, target=BIG_TARGET, observations=[weak]), views)
+    assert backbone.lookalike_places() == ()
+
+
+def test_a_look_alike_mark_outlives_the_claim_window() -> None:
+    views, uv = _truck_scene(8.0)
+    cue = TargetCue("cement truck", verification_cues=("rotating drum", "white cab"))
+    backbone = make_backbone(BIG_TARGET, cue=cue, lookalike_min_claims=2)
+    for step in range(2):
+        backbone.filter(
+            STOP, make_ctx(POSE, 6.0, step=step, target=BIG_TARGET, observations=[_claim(uv)]), views
+        )
+    empty = render_viewset(POSE, size=64)
+    late = backbone.config.stop_corroboration_window_steps + 5
+    backbone.filter(STOP, make_ctx(POSE, 6.0, step=late, target=BIG_TARGET), empty)
+    assert len(backbone.lookalike_places()) == 1

@@ -35,7 +35,13 @@ from companion.types import (
 
 STEPS = ActionSteps()
 CFG = PlannerConfig()
-PLANNER: Planner = StructuredPlanner(CFG, STEPS)
+
+
+def fresh() -> Planner:
+    """A new planner: it remembers dismissed hotspots, so tests never share one."""
+    return StructuredPlanner(CFG, STEPS)
+
+
 TARGET = TargetSpec("FireHydrant", SizeClass.SMALL, "a small red fire hydrant next to a sidewalk")
 ALL_MOTION = tuple(MOTION_ACTIONS)
 
@@ -99,14 +105,14 @@ GUIDE_FORWARD = dataclasses.replace(GUIDE_LEFT, bin_col=2, right_m=0.0, preferre
 
 
 def decide(**changes: object) -> Action:
-    return PLANNER.decide(context(**changes)).action
+    return fresh().decide(context(**changes)).action
 
 
 # -- rules 1 and 2: observations ------------------------------------------------------------------
 
 
 def test_stop_on_stop_ready_target_evidence() -> None:
-    d = PLANNER.decide(context(observations=(target_obs("down", stop_ready=True),), guidance=GUIDE_LEFT))
+    d = fresh().decide(context(observations=(target_obs("down", stop_ready=True),), guidance=GUIDE_LEFT))
     assert d.action is Action.STOP
     assert "stop-ready" in d.reason
 
@@ -152,7 +158,7 @@ def test_strongest_observation_wins() -> None:
 
 
 def test_follows_guidance_when_nothing_else() -> None:
-    d = PLANNER.decide(context(guidance=GUIDE_LEFT))
+    d = fresh().decide(context(guidance=GUIDE_LEFT))
     assert d.action is Action.ROTATE_LEFT
     assert "guidance" in d.reason
 
@@ -164,7 +170,7 @@ def test_guidance_without_direction_is_ignored() -> None:
 
 def test_heads_to_evidence_hotspot_over_guidance() -> None:
     right = hotspot_at(0.0, 30.0, score=0.4, evidence=0.3)
-    d = PLANNER.decide(context(hotspots=(right,), gating=GatingState.SPARSE, guidance=GUIDE_LEFT))
+    d = fresh().decide(context(hotspots=(right,), gating=GatingState.SPARSE, guidance=GUIDE_LEFT))
     assert d.action is Action.ROTATE_RIGHT
     assert "evidence hotspot" in d.reason
     ahead = hotspot_at(30.0, 2.0, score=0.4, evidence=0.3)
@@ -177,18 +183,40 @@ def test_evidence_needs_gating() -> None:
 
 
 def test_descends_at_reached_evidence_hotspot_then_moves_on() -> None:
+    planner = StructuredPlanner(CFG, STEPS)
     near = hotspot_at(3.0, 2.0, score=0.6, evidence=0.5)
     far_left = hotspot_at(0.0, -40.0, score=0.3, evidence=0.2, sector=1)
     ctx = context(hotspots=(near, far_left), gating=GatingState.SUFFICIENT)
-    assert PLANNER.decide(ctx).action is Action.DESCEND
+    assert planner.decide(ctx).action is Action.DESCEND
     low = dataclasses.replace(ctx, altitude_agl_m=CFG.stop_altitude_agl_m.small)
-    assert PLANNER.decide(low).action is Action.ROTATE_LEFT
+    assert planner.decide(low).action is Action.ROTATE_LEFT
+    # Looked at from stop height with nothing target-specific in view: that place is done with.
+    high_again = dataclasses.replace(ctx, step=11)
+    d = planner.decide(high_again)
+    assert d.action is Action.ROTATE_LEFT and "score 0.30" in d.reason
+
+
+def test_the_pursued_evidence_hotspot_is_kept_until_clearly_beaten() -> None:
+    planner = StructuredPlanner(CFG, STEPS)
+    right = hotspot_at(0.0, 30.0, score=0.80, evidence=0.8, sector=2)
+    left = hotspot_at(0.0, -30.0, score=0.78, evidence=0.8, sector=6)
+    assert planner.decide(context(hotspots=(right, left), gating=GatingState.SUFFICIENT)).action is (
+        Action.ROTATE_RIGHT
+    )
+    # The two trade places by a little: the UAV keeps turning the same way instead of flip-flopping.
+    swapped = (dataclasses.replace(left, score=0.82), dataclasses.replace(right, score=0.78))
+    ctx = context(step=11, hotspots=swapped, gating=GatingState.SUFFICIENT)
+    assert planner.decide(ctx).action is Action.ROTATE_RIGHT
+    # A clearly better one wins.
+    clearly = (dataclasses.replace(left, score=0.78 + CFG.hotspot_switch_margin + 0.05), swapped[1])
+    ctx = context(step=12, hotspots=clearly, gating=GatingState.SUFFICIENT)
+    assert planner.decide(ctx).action is Action.ROTATE_LEFT
 
 
 def test_intuition_hotspot_refines_guided_turn() -> None:
     # Guidance turns left towards (-45 deg); a decent hotspot nearly ahead (-6 deg) refines it to forward.
     near_guidance = hotspot_at(40.0, -4.0, score=0.3)
-    d = PLANNER.decide(context(hotspots=(near_guidance,), guidance=GUIDE_LEFT))
+    d = fresh().decide(context(hotspots=(near_guidance,), guidance=GUIDE_LEFT))
     assert d.action is Action.FORWARD
     assert "refined" in d.reason
     weak = hotspot_at(40.0, -4.0, score=0.1)
@@ -221,10 +249,10 @@ def test_turn_towards_hotspot_behind_does_not_flip() -> None:
 
 def test_infeasible_preference_is_replaced_and_said() -> None:
     feasible = tuple(a for a in ALL_MOTION if a is not Action.ROTATE_LEFT)
-    d = PLANNER.decide(context(guidance=GUIDE_LEFT, feasible_actions=feasible))
+    d = fresh().decide(context(guidance=GUIDE_LEFT, feasible_actions=feasible))
     assert d.action is Action.LEFT
     assert "rotate_left infeasible" in d.reason
-    d = PLANNER.decide(context(feasible_actions=()))
+    d = fresh().decide(context(feasible_actions=()))
     assert d.action is Action.STOP
     assert "no feasible motion" in d.reason
 
@@ -279,7 +307,8 @@ context_strategy = st.builds(
 @settings(max_examples=400, deadline=None)
 @given(ctx=context_strategy)
 def test_never_picks_infeasible_and_is_deterministic(ctx: PlannerContext) -> None:
-    d = PLANNER.decide(ctx)
+    # A fresh planner each time: the planner remembers dismissed hotspots within an episode.
+    d = StructuredPlanner(CFG, STEPS).decide(ctx)
     assert d.action is Action.STOP or d.action in ctx.feasible_actions
     assert d.reason
     assert StructuredPlanner(CFG, STEPS).decide(ctx) == d
@@ -295,6 +324,7 @@ def fly(
     pose = Pose(0.0, 0.0, -20.0, 0.0)
     poses: list[Pose] = []
     actions: list[Action] = []
+    planner = StructuredPlanner(CFG, STEPS)
     for t in range(steps):
         ctx = context(
             step=t,
@@ -304,7 +334,7 @@ def fly(
             coverage=CoverageStats(0.1, 0.0, steps_since_gain(t)),
             feasible_actions=feasible_at(t),
         )
-        action = PLANNER.decide(ctx).action
+        action = planner.decide(ctx).action
         assert action in ctx.feasible_actions
         poses.append(pose)
         actions.append(action)
@@ -359,7 +389,7 @@ def test_fallback_turns_away_from_visited_area() -> None:
     # Came from the west (visited area on the left of a north heading): turn right, away from it.
     history = tuple(Pose(0.0, -5.0 * k, -20.0, 0.0) for k in range(6, 0, -1))
     blocked = tuple(a for a in ALL_MOTION if a is not Action.FORWARD)
-    d = PLANNER.decide(context(pose_history=history, feasible_actions=blocked))
+    d = fresh().decide(context(pose_history=history, feasible_actions=blocked))
     assert d.action is Action.ROTATE_RIGHT
     assert "away from the visited area" in d.reason
 
@@ -388,3 +418,17 @@ def test_an_evidence_hotspot_is_dismissed_after_its_patience_runs_out() -> None:
     nearby = hotspot_at(33.0, 2.0, 0.9, evidence=0.9)
     again = planner.decide(dataclasses.replace(ctx, step=CFG.hotspot_patience_steps + 1, hotspots=(nearby,)))
     assert "evidence hotspot" not in again.reason
+
+
+def test_evidence_at_a_look_alike_place_is_not_pursued_even_after_the_uav_left() -> None:
+    planner = fresh()
+    lookalike = hotspot_at(30.0, 0.0, 0.9, evidence=0.9)
+    target = hotspot_at(0.0, -40.0, 0.5, evidence=0.5, sector=6)
+    ctx = context(hotspots=(lookalike, target), gating=GatingState.SUFFICIENT)
+    assert planner.decide(ctx).action is Action.FORWARD  # the best evidence, ahead
+    flagged = dataclasses.replace(ctx, step=11, lookalike_places=((31.0, 1.0),))
+    d = planner.decide(flagged)
+    assert d.action is Action.ROTATE_LEFT and "score 0.50" in d.reason
+    # The backbone's window has moved on; the planner remembers.
+    later = dataclasses.replace(ctx, step=40)
+    assert planner.decide(later).action is Action.ROTATE_LEFT
