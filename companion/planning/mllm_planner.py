@@ -228,6 +228,11 @@ def planner_text(ctx: PlannerContext, steps: ActionSteps, cfg: MllmPlannerConfig
         f"score {h.score:.2f}, evidence {h.evidence:.2f}"
         for i, h in enumerate(hotspots, start=1)
     ] or ["- no belief hotspots"]
+    lines += [
+        f"- look-alike at bearing {ctx.pose.bearing_to_deg(n, e):+.0f} deg, "
+        f"{ctx.pose.horizontal_distance_to(n, e):.0f} m: claims there mostly fail the verification cues"
+        for n, e in ctx.lookalike_places[: cfg.max_hotspots]
+    ]
     c = ctx.coverage
     lines += [
         "Coverage context",

@@ -79,6 +79,7 @@ def context(**changes: object) -> PlannerContext:
             ViewObservation.empty("left", ParseStatus.TIMEOUT),
         ),
         hotspots=(Hotspot(3, 40.0, 22.0, 0.61, 20.0, 13.0, evidence=0.3),),
+        lookalike_places=((3.0, 26.0),),
         gating=GatingState.SPARSE,
         guidance=RegionalGuidance(1, 3, 20.0, 10.0, 0.55, Action.ROTATE_RIGHT, "keep"),
         coverage=CoverageStats(covered_fraction=0.23, recent_gain_m2=40.0, steps_since_gain=2),
@@ -190,6 +191,7 @@ def test_the_schema_offers_only_feasible_actions_and_the_text_has_every_section(
     assert "revised from exact (part_whole_mismatch)" in req.user
     assert "no usable observation (timeout)" in req.user
     assert "hotspot 1: bearing +40 deg" in req.user and "23%" in req.user
+    assert "look-alike at bearing +0 deg, 30 m" in req.user
     assert "committed direction (keep)" in req.user and "heading 90 deg" in req.user
     assert "<|" not in req.user
     assert req.images == ()  # no maps given
