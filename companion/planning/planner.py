@@ -6,7 +6,10 @@ one of the eight UAV-ON actions. Rules, first match wins:
 
 1. a current target-specific observation that is stop-ready -> stop (the backbone verifies it);
 2. a current target-specific observation -> approach it (rotate towards it, fly forward, descend);
-3. evidence hotspots (gating sparse / sufficient) -> head to the best, descend near it;
+3. evidence hotspots (gating sparse / sufficient) -> head to the one under pursuit (kept until
+   another scores clearly more), descend near it; a hotspot is dismissed once looked at from stop
+   height without a target-specific view, after a patience of steps, or when the backbone finds
+   its place to be a look-alike;
 4. regional guidance -> its preferred action, refined or overridden by intuition hotspots;
 5. intuition hotspots only -> head to the best;
 6. nothing -> a coverage-aware fallback that uses coverage statistics and history (the vanilla path).
