@@ -178,7 +178,8 @@ class AeroBeliefAgent:
             guidance=guidance,
             coverage=CoverageStats(covered, gain_m2, self._steps_since_gain),
             feasible_actions=tuple(a for a in Action if a not in blocked),
-            lookalike_places=self.backbone.lookalike_places(),
+            # Judging places by how often their claims meet the cue is qualification over time.
+            lookalike_places=self.backbone.lookalike_places() if abl.qualification and self._cue else (),
         )
         set_maps = getattr(self.planner, "set_maps", None)
         if set_maps is not None and abl.dual_layer:

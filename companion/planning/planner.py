@@ -85,8 +85,10 @@ class PlannerConfig(StrictModel):
     climb_over_max_agl_m: float = Field(default=30.0, gt=0)
     """When forward is blocked the planner climbs over the obstacle while below this height."""
     hotspot_patience_steps: int = Field(default=30, ge=1)
-    """Steps spent on one evidence hotspot without a verified stop before it is dismissed (a hotspot
-    reached at stop height whose views show nothing target-specific is dismissed at once)."""
+    """Steps spent on one evidence hotspot without a verified stop before it is dismissed."""
+    hotspot_look_around_steps: int = Field(default=3, ge=0)
+    """At a reached evidence hotspot, at stop height, with nothing target-specific in view: rotations
+    in place before it is dismissed (a detector misses a target now and then)."""
     hotspot_switch_margin: float = Field(default=0.15, ge=0)
     """The pursued evidence hotspot is kept unless the best one scores this much more."""
     hotspot_dismiss_radius_m: float = Field(default=8.0, gt=0)
@@ -97,6 +99,19 @@ class Planner(Protocol):
     """What every planner offers: one high-level action proposal per step."""
 
     def decide(self, ctx: PlannerContext) -> PlannerDecision: ...
+
+
+@dataclass(slots=True)
+class _Pursuit:
+    """The evidence hotspot being pursued: where, since when, and how long it was looked at."""
+
+    north_m: float
+    east_m: float
+    since_step: int
+    looked_steps: int = 0
+
+    def within(self, north_m: float, east_m: float, radius_m: float) -> bool:
+        return math.hypot(north_m - self.north_m, east_m - self.east_m) <= radius_m
 
 
 @dataclass(frozen=True, slots=True)
@@ -168,7 +183,7 @@ class StructuredPlanner:
         self._half_yaw_deg = steps.yaw_deg / 2.0
         self._half_fov_tan = math.tan(math.radians(config.camera_fov_deg) / 2.0)
         self._dismissed: list[tuple[float, float]] = []
-        self._pursuit: tuple[float, float, int] | None = None
+        self._pursuit: _Pursuit | None = None
 
     # -- entry point ---------------------------------------------------------------------------------
 
@@ -290,7 +305,16 @@ class StructuredPlanner:
             if above_stop_alt:
                 return _Intent(Action.DESCEND, 0, f"{what} reached: descend towards {stop_alt:.0f} m")
             # Reached and low, and no current view shows anything target-specific (rules 1 and 2 come
-            # first): the place has been looked at and the target is not there.
+            # first). A detector misses now and then: look around for a few steps before deciding
+            # the target is not there.
+            assert self._pursuit is not None
+            if self._pursuit.looked_steps < self.config.hotspot_look_around_steps:
+                self._pursuit.looked_steps += 1
+                last = _last_rotation(ctx.action_history, self.config.turn_memory_steps)
+                rot = last or self.config.default_turn
+                side = 1 if rot == Action.ROTATE_RIGHT else -1
+                n = self._pursuit.looked_steps
+                return _Intent(rot, side, f"{what} reached at stop height: look around ({n})")
             self._dismiss()
         return None
 
@@ -302,7 +326,7 @@ class StructuredPlanner:
         best = candidates[0]
         if self._pursuit is None:
             return best
-        pn, pe, _ = self._pursuit
+        pn, pe = self._pursuit.north_m, self._pursuit.east_m
         r = self.config.hotspot_dismiss_radius_m
         for h in candidates:
             if math.hypot(h.north_m - pn, h.east_m - pe) <= r:
@@ -320,12 +344,12 @@ class StructuredPlanner:
         for n, e in places:
             if not self._dismissed_at(n, e):
                 self._dismissed.append((n, e))
-            if self._pursuit is not None and math.hypot(self._pursuit[0] - n, self._pursuit[1] - e) <= r:
+            if self._pursuit is not None and self._pursuit.within(n, e, r):
                 self._pursuit = None
 
     def _dismiss(self) -> None:
         if self._pursuit is not None:
-            self._dismissed.append((self._pursuit[0], self._pursuit[1]))
+            self._dismissed.append((self._pursuit.north_m, self._pursuit.east_m))
             self._pursuit = None
 
     def _pursue(self, h: Hotspot, step: int) -> bool:
@@ -334,10 +358,10 @@ class StructuredPlanner:
         The evidence layer never forgets, so a look-alike's hotspot would draw the UAV forever; the
         backbone's stop verification is what tells them apart, and it had its chances."""
         r = self.config.hotspot_dismiss_radius_m
-        if self._pursuit is None or math.hypot(h.north_m - self._pursuit[0], h.east_m - self._pursuit[1]) > r:
-            self._pursuit = (h.north_m, h.east_m, step)
+        if self._pursuit is None or not self._pursuit.within(h.north_m, h.east_m, r):
+            self._pursuit = _Pursuit(h.north_m, h.east_m, step)
             return False
-        if step - self._pursuit[2] >= self.config.hotspot_patience_steps:
+        if step - self._pursuit.since_step >= self.config.hotspot_patience_steps:
             self._dismiss()
             return True
         return False

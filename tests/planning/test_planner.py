@@ -182,17 +182,21 @@ def test_evidence_needs_gating() -> None:
     assert decide(hotspots=(right,), gating=GatingState.MISSING, guidance=GUIDE_LEFT) is Action.ROTATE_LEFT
 
 
-def test_descends_at_reached_evidence_hotspot_then_moves_on() -> None:
-    planner = StructuredPlanner(CFG, STEPS)
+def test_descends_at_reached_evidence_hotspot_looks_around_then_moves_on() -> None:
+    planner = fresh()
     near = hotspot_at(3.0, 2.0, score=0.6, evidence=0.5)
     far_left = hotspot_at(0.0, -40.0, score=0.3, evidence=0.2, sector=1)
     ctx = context(hotspots=(near, far_left), gating=GatingState.SUFFICIENT)
     assert planner.decide(ctx).action is Action.DESCEND
     low = dataclasses.replace(ctx, altitude_agl_m=CFG.stop_altitude_agl_m.small)
-    assert planner.decide(low).action is Action.ROTATE_LEFT
-    # Looked at from stop height with nothing target-specific in view: that place is done with.
-    high_again = dataclasses.replace(ctx, step=11)
-    d = planner.decide(high_again)
+    # Nothing target-specific in view there: turn in place a few times, the detector may have missed it.
+    for step in range(CFG.hotspot_look_around_steps):
+        d = planner.decide(dataclasses.replace(low, step=11 + step))
+        assert d.action in ROTATIONS and "look around" in d.reason
+    # Still nothing: that place is done with, the next hypothesis is pursued, now and later.
+    d = planner.decide(dataclasses.replace(low, step=20))
+    assert d.action is Action.ROTATE_LEFT and "score 0.30" in d.reason
+    d = planner.decide(dataclasses.replace(ctx, step=21))
     assert d.action is Action.ROTATE_LEFT and "score 0.30" in d.reason
 
 
