@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 from test_backbone_support import MID_TARGET, make_backbone, make_ctx
 
@@ -247,6 +247,17 @@ edge_biased = st.one_of(st.floats(-1.0, 1.0), st.sampled_from([-1.0, -0.9, 0.9, 
     fence_center=st.tuples(st.floats(-8, 8), st.floats(-8, 8)),
     proposal=st.sampled_from(list(Action)),
 )
+# Found by hypothesis: a start exactly on the margin's edge, flying along the fence.
+@example(
+    rel_north=0.0,
+    rel_east=1.0,
+    agl_m=3.0,
+    yaw_deg=-1.0,
+    boxes=[Box(0.0, 3.0, 1.0, 1.0, 0.0, 7.0)],
+    fence_half_m=25.0,
+    fence_center=(0.0, 7.078420618742825),
+    proposal=Action.FORWARD,
+)
 def test_emitted_motion_never_leaves_the_fence_or_band_or_enters_an_obstacle(
     rel_north: float,
     rel_east: float,
@@ -276,9 +287,12 @@ def test_emitted_motion_never_leaves_the_fence_or_band_or_enters_an_obstacle(
     if not action.is_translation:
         return
     end = commanded_pose(pose, action, ActionSteps())
-    assert fence.segment_inside((north_m, east_m), (end.north_m, end.east_m), config.fence_margin_m) or (
-        action in (Action.ASCEND, Action.DESCEND)
-    )
+    if action in (Action.FORWARD, Action.LEFT, Action.RIGHT):
+        start_clearance_m = fence.clearance_m(north_m, east_m)
+        if start_clearance_m > config.fence_margin_m + 1e-9:
+            assert fence.segment_inside((north_m, east_m), (end.north_m, end.east_m), config.fence_margin_m)
+        else:  # starting on the margin's edge (or inside the band), only motions that gain clearance
+            assert fence.clearance_m(end.north_m, end.east_m) > start_clearance_m
     end_agl_m = agl_m + (end.up_m - pose.up_m)
     assert config.min_altitude_agl_m - 1e-9 <= end_agl_m <= config.max_altitude_agl_m + 1e-9
     if points.size:
