@@ -20,6 +20,8 @@ import numpy as np
 from sim.bench.metrics import SIZE_CLASSES, TERMINATIONS, summarize
 
 Z95 = 1.959964
+SCENE_HALF_M = 60.0
+"""Half side of the scene panel around the start for agents without a belief grid (box + margin)."""
 ABLATION_ORDER = (
     "vanilla",
     "no-dual-layer",
@@ -181,35 +183,38 @@ def _layer_panel(values: np.ndarray, title: str, size_px: int = 300) -> np.ndarr
     v = np.clip(np.nan_to_num(values.astype(np.float32)), 0.0, 1.0)
     img = cv2.applyColorMap((v * 255).astype(np.uint8), cv2.COLORMAP_INFERNO)
     img = cv2.resize(img, (size_px, size_px), interpolation=cv2.INTER_NEAREST)
-    img = cv2.flip(cv2.transpose(img), 0)  # rows north -> image up, columns east -> image right
+    img = cv2.flip(img, 0)  # rows north -> image up (row 0 at the bottom), columns east -> image right
     cv2.putText(img, title, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1)
     return img
 
 
-def _scene_panel(sim: Any, size_px: int) -> np.ndarray:
-    """The scene from above over the search box, with the trajectory, start and target."""
+def _scene_panel(sim: Any, size_px: int, half_m: float) -> np.ndarray:
+    """The scene from above over the square of ``half_m`` around the start (the belief grid's
+    extent), with the trajectory, start and target; ground beyond the terrain is left grey."""
     from sim.world.preview import MAP_PX_PER_M, top_down_map
 
     rec = sim.record
     start, t = rec["start_pose"], rec["target"]["position_ned"]
-    img = top_down_map(sim.scene, (start["north_m"], start["east_m"]), (t[0], t[1]))
+    pad = math.ceil(half_m * MAP_PX_PER_M)
+    img = cv2.copyMakeBorder(
+        top_down_map(sim.scene, (start["north_m"], start["east_m"]), (t[0], t[1])),
+        pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=(60, 60, 60),
+    )  # fmt: skip
     terrain = sim.scene.terrain
-    h = img.shape[0]
+    h = img.shape[0] - pad
 
     def px(n: float, e: float) -> tuple[int, int]:
         return (
-            round((e - terrain.origin_east_m) * MAP_PX_PER_M),
+            pad + round((e - terrain.origin_east_m) * MAP_PX_PER_M),
             round(h - (n - terrain.origin_north_m) * MAP_PX_PER_M),
         )
 
     pts = [px(p["north_m"], p["east_m"]) for p in rec["trajectory"]]
     for a, b in itertools.pairwise(pts):
         cv2.line(img, a, b, (255, 255, 0), 2)
-    half = 55.0
-    x0, y0 = px(start["north_m"] + half, start["east_m"] - half)
-    x1, y1 = px(start["north_m"] - half, start["east_m"] + half)
-    crop = img[max(y0, 0) : max(y1, 1), max(x0, 0) : max(x1, 1)]
-    crop = cv2.resize(crop, (size_px, size_px), interpolation=cv2.INTER_AREA)
+    x0, y0 = px(start["north_m"] + half_m, start["east_m"] - half_m)
+    x1, y1 = px(start["north_m"] - half_m, start["east_m"] + half_m)
+    crop = cv2.resize(img[y0:y1, x0:x1], (size_px, size_px), interpolation=cv2.INTER_AREA)
     cv2.putText(crop, "scene + trajectory", (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1)
     return crop
 
@@ -242,7 +247,8 @@ def trajectory_figure(path: Path, sim: Any) -> None:
             _layer_panel(belief.intuition, "intuition", size_px),
             _layer_panel(belief.evidence, "evidence", size_px),
         ]
-    panels.insert(0, _scene_panel(sim, size_px))
+    half_m = belief.rows * belief.resolution_m / 2.0 if belief is not None else SCENE_HALF_M
+    panels.insert(0, _scene_panel(sim, size_px, half_m))
     tree = getattr(agent, "coverage", None) or sim.coverage
     quad = np.full((size_px, size_px, 3), 30, np.uint8)
     leaves = tree.leaves()
