@@ -48,7 +48,7 @@ from sim.world.collision import SceneCollider
 from sim.world.scene import Scene
 
 REPO = Path(__file__).resolve().parents[1]
-DEMO_EPISODE_INDEX = 3
+DEMO_EPISODE_INDEX = 19
 """The dev episode ``aerobelief sitl`` flies by default (README: it reliably ends in a verified stop)."""
 READY_MARK = "api udp"
 """The autopilot's start-up log line contains this once its sockets are open and it serves."""

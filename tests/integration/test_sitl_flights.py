@@ -42,6 +42,8 @@ pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 REPO = Path(__file__).resolve().parents[2]
 SPEED = 5.0
 FLIGHT_TIMEOUT_S = 150
+DEMO_TIMEOUT_S = 420
+"""150 actions at about 1.3 s each at 3x, take-off and a return-to-launch landing."""
 
 
 def write_mission(path: Path, max_actions: int, **sections: Any) -> Path:
@@ -133,6 +135,25 @@ def test_sitl_command_flies_a_short_mission_and_writes_the_flight_directory(tmp_
     assert all({"pose", "action", "reason", "achieved"} <= set(d) for d in decisions if d["action"] != "stop")
     # The autopilot's own record of the same flight: armed, flown offboard, landed and disarmed.
     assert_landed_in_tlog(flight / "flight.tlog")
+
+
+def test_the_demo_mission_finds_its_target(tmp_path: Path) -> None:
+    """``make demo`` itself (README's first command): the demo episode ends in a verified stop."""
+    proc = aerobelief(
+        "sitl", "--mission", str(REPO / "mission_configs" / "demo.yaml"), "--out", str(tmp_path)
+    )
+    try:
+        # Usually 15 to 35 actions; SITL is not deterministic, and a long search may take all 150.
+        out, _ = proc.communicate(timeout=DEMO_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGINT)  # lands and stops its autopilot
+        out, _ = proc.communicate(timeout=90)
+        raise AssertionError(f"the demo took longer than {DEMO_TIMEOUT_S} s:\n{out}") from None
+    assert proc.returncode == 0, out
+    summary = assert_flight_dir(only_flight_dir(tmp_path))
+    assert summary["episode_id"] == split_episode(DEMO_EPISODE_INDEX).episode_id
+    assert summary["outcome"] == "success", out
+    assert summary["landing"] == "landed" and summary["collisions"] == 0 and summary["fence_breaches"] == 0
 
 
 def test_sigint_lands_the_vehicle_and_leaves_complete_logs(tmp_path: Path) -> None:
