@@ -44,6 +44,7 @@ SPEED = 5.0
 FLIGHT_TIMEOUT_S = 150
 DEMO_TIMEOUT_S = 420
 """150 actions at about 1.3 s each at 3x, take-off and a return-to-launch landing."""
+BIG_TARGET_EPISODE_INDEX = 3
 
 
 def write_mission(path: Path, max_actions: int, **sections: Any) -> Path:
@@ -218,9 +219,13 @@ def test_an_action_that_would_leave_the_fence_is_refused(tmp_path: Path) -> None
     agent = AeroBeliefAgent(
         mission.method, mission.actions.steps(), 3, planner_factory=lambda: AlwaysForward()
     )
+    # A big target: the start height lies inside its preferred band, so altitude regulation leaves
+    # the forward proposals to the fence check.
+    episode = split_episode(BIG_TARGET_EPISODE_INDEX)
+    assert episode.size_class == "big"
     summary = run_sitl_flight(
         mission,
-        split_episode(DEMO_EPISODE_INDEX),
+        episode,
         tmp_path,
         speed=SPEED,
         agent=agent,

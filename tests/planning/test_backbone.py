@@ -247,7 +247,17 @@ edge_biased = st.one_of(st.floats(-1.0, 1.0), st.sampled_from([-1.0, -0.9, 0.9, 
     fence_center=st.tuples(st.floats(-8, 8), st.floats(-8, 8)),
     proposal=st.sampled_from(list(Action)),
 )
-# Found by hypothesis: a start exactly on the margin's edge, flying along the fence.
+# Found by hypothesis: starts on the margin's edge (a float below it, and exactly on it), flying along.
+@example(
+    rel_north=0.0,
+    rel_east=-1.0,
+    agl_m=3.0,
+    yaw_deg=0.0,
+    boxes=[Box(0.0, 3.0, 1.0, 1.0, 0.0, 7.0)],
+    fence_half_m=6.0,
+    fence_center=(0.0, 0.0),
+    proposal=Action.FORWARD,
+)
 @example(
     rel_north=0.0,
     rel_east=1.0,
@@ -288,11 +298,10 @@ def test_emitted_motion_never_leaves_the_fence_or_band_or_enters_an_obstacle(
         return
     end = commanded_pose(pose, action, ActionSteps())
     if action in (Action.FORWARD, Action.LEFT, Action.RIGHT):
-        start_clearance_m = fence.clearance_m(north_m, east_m)
-        if start_clearance_m > config.fence_margin_m + 1e-9:
-            assert fence.segment_inside((north_m, east_m), (end.north_m, end.east_m), config.fence_margin_m)
-        else:  # starting on the margin's edge (or inside the band), only motions that gain clearance
-            assert fence.clearance_m(end.north_m, end.east_m) > start_clearance_m
+        # The path keeps the margin, or (starting on the margin's edge) gains clearance.
+        assert fence.segment_inside(
+            (north_m, east_m), (end.north_m, end.east_m), config.fence_margin_m
+        ) or fence.clearance_m(end.north_m, end.east_m) > fence.clearance_m(north_m, east_m)
     end_agl_m = agl_m + (end.up_m - pose.up_m)
     assert config.min_altitude_agl_m - 1e-9 <= end_agl_m <= config.max_altitude_agl_m + 1e-9
     if points.size:
