@@ -9,6 +9,7 @@ import pytest
 from test_backbone_support import BIG_TARGET, MID_TARGET, make_backbone, make_ctx
 
 from companion.geometry import world_to_pixel
+from companion.planning.backbone import ExecutionBackbone
 from companion.planning.context import Hotspot, PlannerDecision
 from companion.testing import Box, render_viewset
 from companion.types import (
@@ -210,54 +211,49 @@ def test_with_a_cue_the_core_verification_cues_must_be_met() -> None:
     assert ok.passed
 
 
+TRUCK_CUE = TargetCue("cement truck", verification_cues=("rotating drum", "white cab"))
+
+
+def _claim_steps(backbone: ExecutionBackbone, views: ViewSet, claim: ViewObservation, steps: range) -> None:
+    """One claim per step through the backbone, as the agent hands it a stop proposal."""
+    for step in steps:
+        ctx = make_ctx(POSE, 6.0, step=step, target=BIG_TARGET, observations=[claim])
+        backbone.filter(STOP, ctx, views)
+
+
 def test_a_place_claimed_mostly_without_the_cue_is_reported_as_a_look_alike() -> None:
     views, uv = _truck_scene(8.0)
-    cue = TargetCue("cement truck", verification_cues=("rotating drum", "white cab"))
-    backbone = make_backbone(BIG_TARGET, cue=cue, lookalike_min_claims=3)
+    backbone = make_backbone(BIG_TARGET, cue=TRUCK_CUE, lookalike_min_claims=3)
     unverified = _claim(uv)
-    for step in range(2):
-        backbone.filter(
-            STOP, make_ctx(POSE, 6.0, step=step, target=BIG_TARGET, observations=[unverified]), views
-        )
+    _claim_steps(backbone, views, unverified, range(2))
     assert backbone.lookalike_places() == ()  # too few claims to judge the place
-    backbone.filter(STOP, make_ctx(POSE, 6.0, step=2, target=BIG_TARGET, observations=[unverified]), views)
+    _claim_steps(backbone, views, unverified, range(2, 3))
     (place,) = backbone.lookalike_places()
     assert math.hypot(place[0] - 8.0, place[1]) < 1.0  # on the truck's near face, 8 m ahead
     # Claims that meet the cue lift the share there: the place is no longer a look-alike.
-    met = replace(unverified, verification_cues_met=("rotating drum", "white cab"))
-    for step in range(3, 8):
-        backbone.filter(STOP, make_ctx(POSE, 6.0, step=step, target=BIG_TARGET, observations=[met]), views)
+    met = replace(unverified, verification_cues_met=TRUCK_CUE.verification_cues)
+    _claim_steps(backbone, views, met, range(3, 8))
     assert backbone.lookalike_places() == ()
 
 
 def test_claims_that_qualification_demoted_still_count_at_their_place() -> None:
     views, uv = _truck_scene(8.0)
-    cue = TargetCue("cement truck", verification_cues=("rotating drum", "white cab"))
-    backbone = make_backbone(BIG_TARGET, cue=cue, lookalike_min_claims=2)
+    backbone = make_backbone(BIG_TARGET, cue=TRUCK_CUE, lookalike_min_claims=2)
     demoted = replace(
         _claim(uv), match=MatchType.WEAK_CONTEXTUAL, raw_match=MatchType.EXACT, stop_ready=False
     )
-    for step in range(2):
-        backbone.filter(
-            STOP, make_ctx(POSE, 6.0, step=step, target=BIG_TARGET, observations=[demoted]), views
-        )
+    _claim_steps(backbone, views, demoted, range(2))
     assert len(backbone.lookalike_places()) == 1
     # A contextual match the model itself made is no target claim at all.
     backbone.reset()
-    weak = replace(demoted, raw_match=None)
-    for step in range(2):
-        backbone.filter(STOP, make_ctx(POSE, 6.0, step=step, target=BIG_TARGET, observations=[weak]), views)
+    _claim_steps(backbone, views, replace(demoted, raw_match=None), range(2))
     assert backbone.lookalike_places() == ()
 
 
 def test_a_look_alike_mark_outlives_the_claim_window() -> None:
     views, uv = _truck_scene(8.0)
-    cue = TargetCue("cement truck", verification_cues=("rotating drum", "white cab"))
-    backbone = make_backbone(BIG_TARGET, cue=cue, lookalike_min_claims=2)
-    for step in range(2):
-        backbone.filter(
-            STOP, make_ctx(POSE, 6.0, step=step, target=BIG_TARGET, observations=[_claim(uv)]), views
-        )
+    backbone = make_backbone(BIG_TARGET, cue=TRUCK_CUE, lookalike_min_claims=2)
+    _claim_steps(backbone, views, _claim(uv), range(2))
     empty = render_viewset(POSE, size=64)
     late = backbone.config.stop_corroboration_window_steps + 5
     backbone.filter(STOP, make_ctx(POSE, 6.0, step=late, target=BIG_TARGET), empty)
