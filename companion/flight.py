@@ -793,9 +793,6 @@ class FlightApp:
                         link = self._make_link(telemetry, s.rig, [self._log, collector])
                         base_rig = link.tap
                         self._recorder = link.recorder
-                    # The link lives as long as the flight: take-off and landing are seen and
-                    # commanded from the ground too, not only the search.
-                    link_tasks = [asyncio.ensure_future(fn()) for fn in link.side_tasks] if link else []
                     taps = [self._agl.update] if self._agl is not None else []
                     rig = FlightRig(base_rig, self.profiler, taps)
                     supervisor = MissionSupervisor(
@@ -809,6 +806,9 @@ class FlightApp:
                         side_tasks=[self._hold_on_abort],
                     )
                     supervisor.abort_requested = self.vehicle.abort_requested
+                    # The link lives as long as the flight: take-off and landing are seen and
+                    # commanded from the ground too, not only the search.
+                    link_tasks = [asyncio.ensure_future(fn()) for fn in link.side_tasks] if link else []
                     try:
                         done, _ = await run_unless(self.vehicle.abort_requested, self._preflight(link))
                         if done:
@@ -823,11 +823,13 @@ class FlightApp:
                         log.exception("%s", error)
                         self._event("error", phase=self.phase, error=str(err))
                     finally:
-                        await self._finish(link)
-                        self._event("flight_end", landing=self.landing)
-                        for task in link_tasks:
-                            task.cancel()
-                        await asyncio.gather(*link_tasks, return_exceptions=True)
+                        try:
+                            await self._finish(link)
+                            self._event("flight_end", landing=self.landing)
+                        finally:
+                            for task in link_tasks:
+                                task.cancel()
+                            await asyncio.gather(*link_tasks, return_exceptions=True)
         except VehicleError as err:  # connecting failed: there is no link to land with
             error = f"{self.phase}: {err}"
             log.error("%s", error)

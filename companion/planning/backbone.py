@@ -539,7 +539,7 @@ class ExecutionBackbone:
         near it that did (1.0 without a cue): a look-alike is claimed too, but rarely fully verified."""
         r = self.config.stop_corroboration_radius_m
         near = [(s, share) for s, p, share in self._claims if math.dist(p, point) <= r]
-        verified = [s for s, share in near if share is None or share >= self.config.stop_min_cue_share]
+        verified = [s for s, share in near if self._meets_cue(share)]
         return len(set(verified)), (len(verified) / len(near) if near else 0.0)
 
     def lookalike_places(self) -> tuple[tuple[float, float], ...]:
@@ -558,7 +558,7 @@ class ExecutionBackbone:
             return
         r = cfg.stop_corroboration_radius_m
         points = np.array([p for _, p, _ in self._claims])
-        verified = np.array([s is None or s >= cfg.stop_min_cue_share for _, _, s in self._claims])
+        verified = np.array([self._meets_cue(s) for _, _, s in self._claims])
         near = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2) <= r
         count = near.sum(axis=1)
         share = (near & verified[None, :]).sum(axis=1) / count
@@ -571,6 +571,10 @@ class ExecutionBackbone:
             n, e = float(points[i, 0]), float(points[i, 1])
             if all(math.hypot(n - pn, e - pe) > r for pn, pe in self._lookalikes):
                 self._lookalikes.append((n, e))
+
+    def _meets_cue(self, share: float | None) -> bool:
+        """A claim's cue share counts as verified (None: there is no cue to check)."""
+        return share is None or share >= self.config.stop_min_cue_share
 
     def _cue_share(self, obs: ViewObservation) -> float | None:
         if self.cue is None or not self.cue.verification_cues:
@@ -612,7 +616,7 @@ class ExecutionBackbone:
             f"= {estimate:.1f} m {'<=' if passed else '>'} {threshold:.1f} m"
         )
         share = self._cue_share(obs)
-        if passed and share is not None and share < self.config.stop_min_cue_share:
+        if passed and not self._meets_cue(share):
             passed = False
             reason += f"; core verification cues {share:.0%} met < {self.config.stop_min_cue_share:.0%}"
         if passed and source != "hotspot":

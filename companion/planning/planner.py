@@ -339,7 +339,7 @@ class StructuredPlanner:
 
     def _dismiss_lookalikes(self, places: Sequence[tuple[float, float]]) -> None:
         """Places the backbone found claimed mostly without the cue's verification are look-alikes:
-        their evidence (which never fades) is not pursued again, now or after the UAV has left."""
+        their evidence (which never fades) is not pursued again, even if later claims clear the mark."""
         r = self.config.hotspot_dismiss_radius_m
         for n, e in places:
             if not self._dismissed_at(n, e):

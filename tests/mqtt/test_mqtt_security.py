@@ -52,35 +52,25 @@ def _openssl(*args: str, cwd: Path) -> None:
     subprocess.run(["openssl", *args], cwd=cwd, check=True, capture_output=True)
 
 
+_EC_KEY = ("-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes")
+
+
+def _self_signed_ca(pki: Path, name: str, common_name: str) -> None:
+    """``pki/<name>.pem`` and its key: a one-day CA certificate."""
+    _openssl(
+        "req", "-x509", *_EC_KEY, "-keyout", f"{name}.key", "-out", f"{name}.pem",
+        "-days", "1", "-subj", f"/CN={common_name}", cwd=pki,
+    )  # fmt: skip
+
+
 @pytest.mark.skipif(shutil.which("openssl") is None, reason="openssl missing")
 def test_tls_checks_the_ca_and_the_hostname(tmp_path: Path) -> None:
     pki = tmp_path / "pki"
     pki.mkdir()
+    _self_signed_ca(pki, "ca", "test-ca")
     _openssl(
         "req",
-        "-x509",
-        "-newkey",
-        "ec",
-        "-pkeyopt",
-        "ec_paramgen_curve:prime256v1",
-        "-nodes",
-        "-keyout",
-        "ca.key",
-        "-out",
-        "ca.pem",
-        "-days",
-        "1",
-        "-subj",
-        "/CN=test-ca",
-        cwd=pki,
-    )
-    _openssl(
-        "req",
-        "-newkey",
-        "ec",
-        "-pkeyopt",
-        "ec_paramgen_curve:prime256v1",
-        "-nodes",
+        *_EC_KEY,
         "-keyout",
         "server.key",
         "-out",
@@ -108,24 +98,7 @@ def test_tls_checks_the_ca_and_the_hostname(tmp_path: Path) -> None:
         "san.ext",
         cwd=pki,
     )
-    _openssl(
-        "req",
-        "-x509",
-        "-newkey",
-        "ec",
-        "-pkeyopt",
-        "ec_paramgen_curve:prime256v1",
-        "-nodes",
-        "-keyout",
-        "other.key",
-        "-out",
-        "other.pem",
-        "-days",
-        "1",
-        "-subj",
-        "/CN=other-ca",
-        cwd=pki,
-    )
+    _self_signed_ca(pki, "other", "other-ca")
     tls = (pki / "ca.pem", pki / "server.pem", pki / "server.key")
     with MosquittoBroker(tmp_path / "b", tls=tls) as broker:
         port = broker.port
