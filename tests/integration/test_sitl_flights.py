@@ -313,7 +313,9 @@ def test_fly_against_the_simulated_autopilot(tmp_path: Path) -> None:
     mission = write_mission(
         tmp_path / "fly.yaml",
         max_actions=3,
-        extra={"cameras": {"source": "sim", "episode_index": index}, "flight": {"landing": "land"}},
+        # landing: auto checks the spot below and returns home when it is not clear; landing in
+        # place after three actions came down on scene geometry once in this episode.
+        extra={"cameras": {"source": "sim", "episode_index": index}, "flight": {"landing": "auto"}},
     )
     episode = split_episode(index)
     _, frame, _ = place_episode(episode)
