@@ -8,6 +8,7 @@ import json
 import logging
 import os
 import sys
+from collections.abc import Coroutine
 from pathlib import Path
 from typing import Any
 
@@ -180,8 +181,8 @@ def cmd_gcs(args: argparse.Namespace) -> int:
     except ValueError as err:
         print(f"warning: {err}; the command buttons are off", file=sys.stderr)
         key = None
-    with contextlib.suppress(KeyboardInterrupt):
-        asyncio.run(
+    asyncio.run(
+        until_signalled(
             serve_gcs(
                 args.broker,
                 args.host,
@@ -191,7 +192,28 @@ def cmd_gcs(args: argparse.Namespace) -> int:
                 ready=lambda url: print(f"ground station at {url}", flush=True),
             )
         )
+    )
     return 0
+
+
+async def until_signalled(main: Coroutine[Any, Any, None]) -> None:
+    """Run ``main`` until SIGINT or SIGTERM cancels it (a clean exit).
+
+    The handlers are the loop's own, so they hold where the process started with SIGINT ignored, as
+    a script's background job does, and a service manager's SIGTERM ends it as cleanly as Ctrl-C."""
+    import asyncio
+    import signal
+
+    task = asyncio.ensure_future(main)
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, task.cancel)
+    try:
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+    finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
 
 
 def cmd_replay(args: argparse.Namespace) -> int:

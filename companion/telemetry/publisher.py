@@ -123,6 +123,8 @@ class TelemetryPublisher:
         self._lanes: dict[str, _Lane] = {}
         self._telemetry: deque[_Outgoing] = deque(maxlen=self.config.telemetry_queue)
         self._priority: deque[_Outgoing] = deque(maxlen=self.config.telemetry_queue)
+        self._final: dict[str, _Outgoing] = {}
+        """Topic -> the last retained state still to send at shutdown (see ``_sign_off``)."""
         self._spool = EventSpool(spool_path) if spool_path is not None else None
         leftover = self._spool.load() if self._spool is not None else []
         self._events: deque[EventPayload] = deque(leftover)
@@ -277,8 +279,7 @@ class TelemetryPublisher:
         except asyncio.CancelledError:
             with contextlib.suppress(aiomqtt.MqttError, TimeoutError):
                 async with asyncio.timeout(self.config.shutdown_flush_s):
-                    await self._flush(client)
-                    await self._say_offline(client)
+                    await self._sign_off(client)
             self._disconnected()
             raise
 
@@ -336,29 +337,38 @@ class TelemetryPublisher:
                 finally:
                     alarm.cancel()
 
-    async def _flush(self, client: aiomqtt.Client) -> None:
-        """Send replies, events and the newest retained state (``state/mission``: the final phase)
-        still queued; other telemetry is not worth the wait at shutdown."""
+    async def _sign_off(self, client: aiomqtt.Client) -> None:
+        """Send the replies, events and newest retained state (``state/mission``: the final phase) still
+        queued, then say offline; other telemetry is not worth the wait at shutdown.
+
+        Each reply and event leaves its queue once acknowledged. The retained state goes at QoS 0, so it
+        is kept until the offline status after it is acknowledged (the broker handles a connection's
+        messages in order): a sign-off cut short, the run's by its time limit or by a lost connection,
+        leaves all of it to the next one (``close``)."""
         while self._priority:
-            await self._send(client, self._priority.popleft())
+            await self._send(client, self._priority[0])
+            self._priority.popleft()
         while self._events:
             await self._send_event(client)
-        for out in self._retained_pending():
+        self._collect_final_state()
+        for out in list(self._final.values()):
             await self._send(client, out)
-
-    def _retained_pending(self) -> list[_Outgoing]:
-        newest: dict[str, _Outgoing] = {o.topic: o for o in self._telemetry if o.retain}
-        for leaf, lane in self._lanes.items():
-            if lane.held is not None and SPECS_BY_LEAF[leaf].retain:
-                newest[self.topics.of(leaf)] = _Outgoing(self.topics.of(leaf), lane.held, 0, True)
-                lane.held = None
-        self._telemetry = deque((o for o in self._telemetry if not o.retain), maxlen=self._telemetry.maxlen)
-        return list(newest.values())
-
-    async def _say_offline(self, client: aiomqtt.Client) -> None:
         await client.publish(
             self.topics.of("status"), self._status("offline", "shutdown").to_bytes(), 1, True
         )
+        self._final.clear()
+
+    def _collect_final_state(self) -> None:
+        """Move the newest retained sample of each topic, queued or held, to ``_final``."""
+        for out in self._telemetry:
+            if out.retain:
+                self._final[out.topic] = out
+        for leaf, lane in self._lanes.items():
+            if lane.held is not None and SPECS_BY_LEAF[leaf].retain:
+                topic = self.topics.of(leaf)
+                self._final[topic] = _Outgoing(topic, lane.held, 0, True)
+                lane.held = None
+        self._telemetry = deque((o for o in self._telemetry if not o.retain), maxlen=self._telemetry.maxlen)
 
     async def close(self) -> bool:
         """After ``run()`` ended: deliver what was queued since (``mission_end``, the final mission
@@ -369,8 +379,7 @@ class TelemetryPublisher:
         """
         try:
             async with asyncio.timeout(self.config.shutdown_flush_s), make_client(self.link) as client:
-                await self._flush(client)
-                await self._say_offline(client)
+                await self._sign_off(client)
             return True
         except (aiomqtt.MqttError, TimeoutError) as err:
             log.warning(

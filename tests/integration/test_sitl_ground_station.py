@@ -19,7 +19,9 @@ from typing import Any
 
 import pytest
 from gcs.cdp import Chromium, find_chromium
+from gcs.client import get_json
 from gcs.test_gcs_cli import gcs_process
+from mqtt.fixtures import ExternalBroker
 from mqtt.helpers import KEY, Collector, collecting
 
 from companion.telemetry.broker import MosquittoBroker
@@ -231,13 +233,37 @@ TRAJECTORY_TOLERANCE_M = 1.0
 points kept 0.2 m apart)."""
 
 
+async def page_lag_report(
+    proc: asyncio.subprocess.Process,
+    samples: list[dict[str, Any]],
+    url: str,
+    broker: MosquittoBroker | ExternalBroker,
+) -> str:
+    """Why the page did not show the landing in time: what it showed, what its station holds, what
+    the flight said and what the broker logged (it tells a lost message from a slow page)."""
+    station = await get_json(url + "api/state")
+    mission = station["latest"].get("state/mission")
+    events = [(e["seq"], e["kind"], e["data"].get("to")) for e in station["events"][-6:]]
+    flight = ""
+    if proc.returncode is not None and proc.stdout is not None:
+        flight = (await proc.stdout.read()).decode()[-3000:]
+    log = broker.log_path.read_text()[-2000:] if isinstance(broker, MosquittoBroker) else ""
+    return (
+        f"the page did not show 'landed' (flight exit {proc.returncode}); last page sample "
+        f"{samples[-1:]}; the station's state/mission {mission}, last events {events}, broker "
+        f"connected {station['broker_connected']}\n--- flight output\n{flight}\n--- broker log\n{log}"
+    )
+
+
 def shown_step(text: str) -> int:
     """The step of the page's ``k / max`` mission line."""
     return int(text.split("/")[0])
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="chromium not installed (Debian: apt-get install chromium)")
-def test_the_gcs_page_shows_a_live_sitl_flight_moving(link: LinkConfig, tmp_path: Path) -> None:
+def test_the_gcs_page_shows_a_live_sitl_flight_moving(
+    broker: MosquittoBroker | ExternalBroker, link: LinkConfig, tmp_path: Path
+) -> None:
     assert CHROMIUM is not None
     mission = write_mission(tmp_path / "m.yaml", max_actions=PAGE_ACTIONS)
     out_dir = tmp_path / "out"
@@ -256,7 +282,8 @@ def test_the_gcs_page_shows_a_live_sitl_flight_moving(link: LinkConfig, tmp_path
                 while not samples or samples[-1]["phase"] != "landed":
                     if proc.returncode is not None:  # the last state is on its way to the page
                         deadline = min(deadline, time.monotonic() + PAGE_LAG_S)
-                    assert time.monotonic() < deadline, (proc.returncode, samples[-1:])
+                    if time.monotonic() >= deadline:
+                        pytest.fail(await page_lag_report(proc, samples, url, broker))
                     sample = await page.evaluate(PAGE_SAMPLE)
                     samples.append(sample)
                     if (

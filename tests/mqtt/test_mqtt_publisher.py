@@ -9,12 +9,20 @@ import time
 from pathlib import Path
 from typing import Any, cast
 
+import aiomqtt
 import pytest
 
 from companion.telemetry.broker import MosquittoBroker
 from companion.telemetry.config import LinkConfig, PublisherConfig, TopicRates
-from companion.telemetry.contract import EventPayload, PosePayload, StatusPayload, now_us
-from companion.telemetry.publisher import TelemetryPublisher
+from companion.telemetry.contract import (
+    EventPayload,
+    MissionPayload,
+    MissionPhase,
+    PosePayload,
+    StatusPayload,
+    now_us,
+)
+from companion.telemetry.publisher import TelemetryPublisher, _Outgoing
 
 from .helpers import collecting, run
 
@@ -243,3 +251,46 @@ def test_close_without_a_broker_keeps_the_events_spooled(tmp_path: Path) -> None
     assert run(scenario()) is False
     assert time.monotonic() - t0 < 2.0
     assert json.loads(spool.read_text())["kind"] == "mission_end"
+
+
+@pytest.mark.mqtt
+def test_a_sign_off_cut_short_leaves_the_final_state_to_close(link: LinkConfig, tmp_path: Path) -> None:
+    """The run's last words fail after the events went out (the connection is lost as the final
+    ``state/mission`` is sent): ``close`` still delivers that state, retained, and the offline status."""
+
+    def mission(phase: MissionPhase) -> MissionPayload:
+        return MissionPayload(timestamp_us=now_us(), phase=phase, step=8, max_steps=8)
+
+    async def scenario() -> tuple[list[MissionPhase], list[int], MissionPhase, bool]:
+        pub = TelemetryPublisher(link, FAST_RECONNECT, tmp_path / "spool.jsonl")
+        real_send = pub._send
+        failed: list[str] = []
+
+        async def connection_lost_on_the_final_state(client: aiomqtt.Client, out: _Outgoing) -> None:
+            if out.retain and not failed:
+                failed.append(out.topic)
+                raise aiomqtt.MqttError("connection lost")
+            await real_send(client, out)
+
+        async with collecting(link) as ground:
+            async with asyncio.TaskGroup() as tg:
+                runner = tg.create_task(pub.run())
+                await asyncio.wait_for(pub.connected.wait(), 5)
+                pub.publish("state/mission", mission(MissionPhase.LANDING))
+                await ground.wait_for(lambda: bool(ground.of("state/mission")))
+                pub.publish("state/mission", mission(MissionPhase.LANDED))  # held by the rate limit
+                pub.publish_event("flight_end", {})
+                pub._send = connection_lost_on_the_final_state  # type: ignore[method-assign]
+                runner.cancel()
+            delivered = await pub.close()
+            await ground.wait_for(lambda: len(ground.of("state/mission")) >= 2)
+            phases = [m.parsed().phase for m in ground.of("state/mission")]
+            seqs = event_seqs(ground.of("events"), pub.session_id)
+        async with collecting(link) as late:  # what a ground station connecting now is told
+            await late.wait_for(lambda: bool(late.of("state/mission")))
+            retained = late.of("state/mission")[0].parsed().phase
+        return phases, seqs, retained, delivered and failed == [pub.topics.of("state/mission")]
+
+    phases, seqs, retained, closed = run(scenario())
+    assert closed and seqs == [0]
+    assert phases == [MissionPhase.LANDING, MissionPhase.LANDED] and retained == MissionPhase.LANDED
