@@ -66,6 +66,44 @@ def mean_interval(values: Sequence[float]) -> tuple[float, float]:
     return m - half, m + half
 
 
+def mcnemar_exact_p(wins: int, losses: int) -> float:
+    """Two-sided exact McNemar (sign) test of paired successes.
+
+    Over the discordant episodes only (one agent succeeded, the other did not), ``wins + losses = n``;
+    under "no difference" the wins are Binomial(n, 1/2), so
+    ``p = min(1, 2 * sum_{i <= min(wins, losses)} C(n, i) / 2**n)``.
+    """
+    n = wins + losses
+    tail = sum(math.comb(n, i) for i in range(min(wins, losses) + 1))
+    return min(1.0, 2.0 * tail / 2.0**n)
+
+
+def paired_table(agents: dict[str, list[dict[str, Any]]], reference: str = "aerobelief") -> str:
+    """``reference`` against every other agent on the episodes both completed: SR of each there, the
+    discordant pairs (reference won / lost) and the exact McNemar p-value of the difference."""
+    by_id = {r["episode_id"]: r for r in _ok(agents[reference])}
+    rows = [
+        f"| Agent | Paired episodes | SR {reference} | SR agent | {reference} won | {reference} lost "
+        "| McNemar p |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, recs in agents.items():
+        if name == reference:
+            continue
+        pairs = [(by_id[r["episode_id"]], r) for r in _ok(recs) if r["episode_id"] in by_id]
+        if not pairs:
+            continue
+        ref_ok = [bool(a["metrics"]["success"]) for a, _ in pairs]
+        agent_ok = [bool(b["metrics"]["success"]) for _, b in pairs]
+        won = sum(a and not b for a, b in zip(ref_ok, agent_ok, strict=True))
+        lost = sum(b and not a for a, b in zip(ref_ok, agent_ok, strict=True))
+        rows.append(
+            f"| {name} | {len(pairs)} | {_pct(sum(ref_ok) / len(pairs))} | "
+            f"{_pct(sum(agent_ok) / len(pairs))} | {won} | {lost} | {mcnemar_exact_p(won, lost):.3g} |"
+        )
+    return "\n".join(rows)
+
+
 def load_agent_records(out_dir: Path) -> dict[str, list[dict[str, Any]]]:
     agents: dict[str, list[dict[str, Any]]] = {}
     for sub in sorted(p for p in out_dir.iterdir() if (p / "episodes").is_dir()):
@@ -318,6 +356,13 @@ def write_report(out_dir: Path, episodes_to_plot: int = 3, agent_for_figures: st
     ]
     if any(n in agents for n in ABLATION_ORDER[:-1]):
         lines += ["## Ablations (shape of tab:ablation)", "", ablation_table(agents), ""]
+    if len(agents) > 1 and agent_for_figures in agents:
+        lines += [
+            f"## Paired against {agent_for_figures} (same episodes)",
+            "",
+            paired_table(agents, agent_for_figures),
+            "",
+        ]
     lines += ["## Termination modes and stop precision", "", termination_table(agents), ""]
     lines += ["![SR/SPL](figures/sr_spl.png)", "", "![Termination](figures/termination.png)", ""]
     if episodes_to_plot > 0 and agent_for_figures in agents:
