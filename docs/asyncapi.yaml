@@ -13,6 +13,9 @@ info:
 
     QoS 0 for telemetry and state, QoS 1 for status, events, commands and replies. `status` and
     `state/mission` are retained. The companion's last will sets `status` to `offline` (retained).
+    On a clean exit the companion sends its pending command replies and events, then its final
+    `state/mission`, then `status` `offline` with reason `shutdown`, on one connection and in that
+    order: a station that has the `shutdown` status has the final mission state.
 
     Events are delivered at least once (spooled on the vehicle across broker outages): deduplicate
     on (`session_id`, `seq`).
