@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import pwd
 import shutil
+import signal
 import socket
 import subprocess
 import time
@@ -120,6 +121,7 @@ class MosquittoBroker:
         proc, self._proc = self._proc, None
         if proc is None or proc.poll() is not None:
             return
+        proc.send_signal(signal.SIGCONT)  # a frozen broker would not act on SIGTERM
         proc.terminate()
         try:
             proc.wait(timeout=5)
@@ -128,6 +130,16 @@ class MosquittoBroker:
             proc.wait()
         if proc.stderr:
             proc.stderr.close()
+
+    def freeze(self) -> None:
+        """Hang the broker (SIGSTOP): its connections stay open and nothing is answered, as with a
+        broker host that stalls. ``thaw()`` lets it go on."""
+        if self._proc is not None:
+            self._proc.send_signal(signal.SIGSTOP)
+
+    def thaw(self) -> None:
+        if self._proc is not None:
+            self._proc.send_signal(signal.SIGCONT)
 
     def __enter__(self) -> Self:
         self.start()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import statistics
 import time
@@ -294,3 +295,33 @@ def test_a_sign_off_cut_short_leaves_the_final_state_to_close(link: LinkConfig, 
     phases, seqs, retained, closed = run(scenario())
     assert closed and seqs == [0]
     assert phases == [MissionPhase.LANDING, MissionPhase.LANDED] and retained == MissionPhase.LANDED
+
+
+@pytest.mark.mqtt
+def test_cancelling_the_publisher_ends_it_while_the_broker_hangs(
+    own_broker: MosquittoBroker, link: LinkConfig, tmp_path: Path
+) -> None:
+    """A broker that stops answering mid-flight (frozen, its connections open) must not keep the
+    publisher from ending: the flight waits for it before landing is reported and the process exits.
+    Its sign-off and the disconnect then time out; the events stay spooled for the next run."""
+    config = PublisherConfig(shutdown_flush_s=1.0)
+
+    async def scenario() -> tuple[float, int]:
+        pub = TelemetryPublisher(link, config, tmp_path / "spool.jsonl")
+        runner = asyncio.create_task(pub.run())
+        await asyncio.wait_for(pub.connected.wait(), 5)
+        own_broker.freeze()
+        try:
+            pub.publish_event("flight_end", {})
+            await asyncio.sleep(0.2)
+            t0 = time.monotonic()
+            runner.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await asyncio.wait_for(runner, config.shutdown_flush_s + link.timeout_s + 5.0)
+            return time.monotonic() - t0, pub.events_pending
+        finally:
+            own_broker.thaw()
+
+    ended_s, pending = run(scenario())
+    print(f"ended {ended_s:.2f} s after the cancel")
+    assert ended_s < config.shutdown_flush_s + link.timeout_s + 1.0 and pending == 1
