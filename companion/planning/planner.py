@@ -144,6 +144,11 @@ def _trailing_rotation(actions: Sequence[Action]) -> tuple[Action | None, int]:
     return last, n
 
 
+def _side_of(rotation: Action) -> int:
+    """The side (+1 right, -1 left) a rotation turns to."""
+    return 1 if rotation == Action.ROTATE_RIGHT else -1
+
+
 def _last_rotation(actions: Sequence[Action], within: int) -> Action | None:
     """The most recent rotation among the last ``within`` actions."""
     for a in reversed(actions[len(actions) - within :] if within > 0 else ()):
@@ -281,8 +286,7 @@ class StructuredPlanner:
             rot = last
         else:
             rot = Action.ROTATE_RIGHT if bearing_deg > 0 else Action.ROTATE_LEFT
-        side = 1 if rot == Action.ROTATE_RIGHT else -1
-        return _Intent(rot, side, f"{what} at {bearing_deg:+.0f} deg: turn towards it")
+        return _Intent(rot, _side_of(rot), f"{what} at {bearing_deg:+.0f} deg: turn towards it")
 
     def _evidence_rule(self, ctx: PlannerContext) -> _Intent | None:
         self._dismiss_lookalikes(ctx.lookalike_places)
@@ -312,9 +316,8 @@ class StructuredPlanner:
                 self._pursuit.looked_steps += 1
                 last = _last_rotation(ctx.action_history, self.config.turn_memory_steps)
                 rot = last or self.config.default_turn
-                side = 1 if rot == Action.ROTATE_RIGHT else -1
                 n = self._pursuit.looked_steps
-                return _Intent(rot, side, f"{what} reached at stop height: look around ({n})")
+                return _Intent(rot, _side_of(rot), f"{what} reached at stop height: look around ({n})")
             self._dismiss()
         return None
 
@@ -412,7 +415,7 @@ class StructuredPlanner:
         run_dir, run_len = _trailing_rotation(ctx.action_history)
         full_turn = math.ceil(360.0 / self.steps.yaw_deg)
         if run_dir is not None:
-            side = 1 if run_dir == Action.ROTATE_RIGHT else -1
+            side = _side_of(run_dir)
             if not forward_ok and run_len >= full_turn:
                 return _Intent(Action.ASCEND, side, "coverage fallback: blocked all round, climb")
             if run_len < cfg.fallback_turn_steps or not forward_ok:
@@ -436,9 +439,7 @@ class StructuredPlanner:
             if not forward_ok
             else f"no coverage gain for {ctx.coverage.steps_since_gain} steps"
         )
-        return _Intent(
-            rot, 1 if rot == Action.ROTATE_RIGHT else -1, f"coverage fallback: {cause}, turn {why}"
-        )
+        return _Intent(rot, _side_of(rot), f"coverage fallback: {cause}, turn {why}")
 
     def _turn_side(self, ctx: PlannerContext, feasible: set[Action]) -> tuple[Action, str]:
         """Which way a new fallback turn goes: recent turn, open side, away from visited, default."""

@@ -90,16 +90,19 @@ def paired_table(agents: dict[str, list[dict[str, Any]]], reference: str = "aero
     for name, recs in agents.items():
         if name == reference:
             continue
-        pairs = [(by_id[r["episode_id"]], r) for r in _ok(recs) if r["episode_id"] in by_id]
+        pairs = [
+            (bool(by_id[r["episode_id"]]["metrics"]["success"]), bool(r["metrics"]["success"]))
+            for r in _ok(recs)
+            if r["episode_id"] in by_id
+        ]
         if not pairs:
             continue
-        ref_ok = [bool(a["metrics"]["success"]) for a, _ in pairs]
-        agent_ok = [bool(b["metrics"]["success"]) for _, b in pairs]
-        won = sum(a and not b for a, b in zip(ref_ok, agent_ok, strict=True))
-        lost = sum(b and not a for a, b in zip(ref_ok, agent_ok, strict=True))
+        won = sum(ref and not other for ref, other in pairs)
+        lost = sum(other and not ref for ref, other in pairs)
         rows.append(
-            f"| {name} | {len(pairs)} | {_pct(sum(ref_ok) / len(pairs))} | "
-            f"{_pct(sum(agent_ok) / len(pairs))} | {won} | {lost} | {mcnemar_exact_p(won, lost):.3g} |"
+            f"| {name} | {len(pairs)} | {_pct(sum(ref for ref, _ in pairs) / len(pairs))} | "
+            f"{_pct(sum(other for _, other in pairs) / len(pairs))} | {won} | {lost} | "
+            f"{mcnemar_exact_p(won, lost):.3g} |"
         )
     return "\n".join(rows)
 
