@@ -404,7 +404,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", required=True)
     bench.add_argument("--resume", action="store_true")
     bench.add_argument("--observer", default="vlm-default")
-    bench.add_argument("--mission", help="mission YAML for method parameters")
+    bench.add_argument("--mission", help="mission YAML or packaged name (demo, bench) for method parameters")
     bench.add_argument("--executor", choices=["process", "ray"], default="process")
     bench.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
     bench.add_argument("--quiet", action="store_true")
@@ -437,7 +437,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.set_defaults(func=cmd_replay)
 
     sitl = sub.add_parser("sitl", help="one dev episode through MAVSDK against the simulated autopilot")
-    sitl.add_argument("--mission", default=None, help="mission YAML (default: the embedded defaults)")
+    sitl.add_argument(
+        "--mission", default=None, help="mission YAML or packaged name (default: the embedded defaults)"
+    )
     sitl.add_argument("--speed", type=float, default=3.0, help="autopilot physics speed-up (<= 5)")
     sitl.add_argument("--out", default="runs/sitl", help="flight logs go to OUT/<episode>-<time>/")
     sitl.add_argument("--episode-index", type=int, default=None, help="dev episode (default: the demo's)")
@@ -452,7 +454,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="udpin://0.0.0.0:14540 or serial:///dev/ttyACM0:921600 (default: extra.flight.vehicle)",
     )
-    fly.add_argument("--mission", required=True, help="mission YAML (extra.cameras, extra.flight)")
+    fly.add_argument(
+        "--mission", required=True, help="mission YAML or packaged name (extra.cameras, extra.flight)"
+    )
     fly.add_argument("--out", default="runs/fly", help="flight logs go to OUT/<name>-<time>/")
     fly.add_argument("--broker", default=None, help="ground-station link, mqtt://host:port")
     add_model_options(fly)

@@ -1,4 +1,5 @@
-"""Mission and method configuration: pydantic models loaded from YAML under ``mission_configs/``.
+"""Mission and method configuration: pydantic models loaded from YAML, a file or a packaged mission
+(``mission_configs/``, see ``companion.resources``).
 
 Errors name the file, the field path and what is allowed::
 
@@ -7,6 +8,7 @@ Errors name the file, the field path and what is allowed::
 
 from __future__ import annotations
 
+from importlib.resources.abc import Traversable
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
@@ -20,6 +22,7 @@ from companion.perception.backends.config import VlmConfig
 from companion.perception.qualification import QualificationConfig
 from companion.planning.config import DistanceBands, ExecutionConfig
 from companion.planning.planner import PlannerConfig
+from companion.resources import ResourceNotFound, mission_file
 from companion.types import ActionSteps
 
 M = TypeVar("M", bound=StrictModel)
@@ -166,12 +169,12 @@ def parse_config(model: type[M], data: Any, source: str) -> M:
         raise ConfigError(_format_errors(source, err)) from None
 
 
-def load_yaml(path: str | Path) -> Any:
-    p = Path(path)
+def load_yaml(path: str | Path | Traversable) -> Any:
+    p = Path(path) if isinstance(path, str) else path
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise ConfigError(f"{p}: no such file; pass an existing YAML file (see mission_configs/)") from None
+        raise ConfigError(f"{p}: no such file; pass an existing YAML file") from None
     try:
         return yaml.safe_load(text)
     except yaml.YAMLError as err:
@@ -179,16 +182,21 @@ def load_yaml(path: str | Path) -> Any:
 
 
 def load_mission(path: str | Path) -> MissionConfig:
-    """Load a mission YAML; ``method.variant: NAME`` starts from one of the ABLATIONS presets."""
-    data = load_yaml(path)
+    """Load a mission YAML, a file or a packaged mission by name (``demo``); ``method.variant: NAME``
+    starts from one of the ABLATIONS presets."""
+    try:
+        source = mission_file(path)
+    except ResourceNotFound as err:
+        raise ConfigError(str(err)) from None
+    data = load_yaml(source)
     if isinstance(data, dict):
         method = data.get("method")
         if isinstance(method, dict) and "variant" in method:
             variant = method.pop("variant")
             if variant not in ABLATIONS:
                 raise ConfigError(
-                    f"{path}: method.variant: unknown {variant!r}; allowed: {', '.join(ABLATIONS)}"
+                    f"{source}: method.variant: unknown {variant!r}; allowed: {', '.join(ABLATIONS)}"
                 )
             abl = {**ABLATIONS[variant].model_dump(), **(method.get("ablation") or {})}
             method["ablation"] = abl
-    return parse_config(MissionConfig, data, str(path))
+    return parse_config(MissionConfig, data, str(source))

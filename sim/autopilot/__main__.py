@@ -10,6 +10,7 @@ from pathlib import Path
 from sim.autopilot.config import AutopilotConfig
 from sim.autopilot.scene import SceneCollisionConfig, load_scene_obstacles
 from sim.autopilot.server import SitlAutopilot, install_signal_handlers
+from sim.fdm.config import AirframeError
 
 
 def _origin(text: str) -> tuple[float, float, float]:
@@ -25,7 +26,7 @@ def _origin(text: str) -> tuple[float, float, float]:
 def parse_args(argv: list[str] | None = None) -> tuple[AutopilotConfig, SceneCollisionConfig | None]:
     d = AutopilotConfig()
     ap = argparse.ArgumentParser(prog="python -m sim.autopilot", description=__doc__)
-    ap.add_argument("--airframe", default=d.airframe, help="airframes/<name>.yaml (aerobelief_quad, F450)")
+    ap.add_argument("--airframe", default=d.airframe, help="a packaged airframe (aerobelief_quad, F450)")
     ap.add_argument("--sysid", type=int, default=d.sysid, help="MAVLink system id")
     ap.add_argument(
         "--mavlink-port", type=int, default=d.mavlink_port, help="API/offboard client port (MAVSDK)"
@@ -101,7 +102,11 @@ def parse_args(argv: list[str] | None = None) -> tuple[AutopilotConfig, SceneCol
 def main(argv: list[str] | None = None) -> int:
     config, scene = parse_args(argv)
     obstacles = load_scene_obstacles(scene) if scene is not None else None
-    autopilot = SitlAutopilot(config, obstacle_check=obstacles)
+    try:
+        autopilot = SitlAutopilot(config, obstacle_check=obstacles)
+    except AirframeError as err:  # a wrong --airframe is a usage error, not a crash
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     if obstacles is not None:
         obstacles.bind(autopilot.core)
         c = obstacles.config

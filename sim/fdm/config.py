@@ -1,21 +1,23 @@
 """Configuration of the JSBSim flight-dynamics adapter and of the airframe descriptions it loads.
 
 An airframe is a JSBSim model plus a small YAML map (``airframes/<name>.yaml``, the px4-jsbsim-bridge
-layout: model XML and an actuator property map side by side). Mass, inertia, rotor geometry and the
-thrust curve are not written down twice: the adapter reads them from JSBSim or measures them.
+layout: model XML and an actuator property map side by side), installed as the package ``sim.airframes``.
+Mass, inertia, rotor geometry and the thrust curve are not written down twice: the adapter reads them
+from JSBSim or measures them.
 """
 
 from __future__ import annotations
 
+from contextlib import AbstractContextManager, nullcontext
+from importlib.resources import as_file
+from importlib.resources.abc import Traversable
 from pathlib import Path
 
 import yaml
 from pydantic import Field, ValidationError
 
+from companion import resources
 from companion.configbase import StrictModel
-
-AIRFRAMES_DIR = Path(__file__).resolve().parents[2] / "airframes"
-"""The repository's airframe directory (JSBSim models and their actuator maps)."""
 
 
 class AirframeSpec(StrictModel):
@@ -24,7 +26,7 @@ class AirframeSpec(StrictModel):
     jsbsim_model: str
     """Model name as JSBSim knows it (``<aircraft_dir>/<name>/<name>.xml``)."""
     aircraft_dir: str | None = None
-    """Aircraft directory relative to the airframes directory; None = the models shipped with jsbsim."""
+    """Aircraft directory relative to the airframes folder; None = the models shipped with jsbsim."""
     rotor_command_properties: tuple[str, str, str, str]
     """Normalised [0, 1] command property of each rotor, PX4 quad-X order: FR, RL, FL, RR."""
     start_engines: bool = False
@@ -37,8 +39,8 @@ class FdmConfig(StrictModel):
 
     dt_s: float = Field(1.0 / 250.0, gt=0, le=0.02)
     """Physics step (s); set before the model is loaded so filters and lags use it."""
-    airframes_dir: Path = AIRFRAMES_DIR
-    """Where airframe YAML files and our own JSBSim models live."""
+    airframes_dir: Path | None = None
+    """Where airframe YAML files and our own JSBSim models live; None = the packaged ones."""
     origin_lat_deg: float = Field(47.397742, ge=-90, le=90)
     """Spawn point = home = origin of local NED (PX4 SITL's default home, Zurich)."""
     origin_lon_deg: float = Field(8.545594, ge=-180, le=180)
@@ -68,13 +70,28 @@ class AirframeError(ValueError):
     """An airframe that cannot be loaded; the message names the file and the reason."""
 
 
-def load_airframe(name: str, airframes_dir: Path = AIRFRAMES_DIR) -> AirframeSpec:
-    """Read ``<airframes_dir>/<name>.yaml``."""
-    path = airframes_dir / f"{name}.yaml"
-    if not path.is_file():
-        known = sorted(p.stem for p in airframes_dir.glob("*.yaml"))
-        raise AirframeError(f"{path}: no such airframe; known airframes: {', '.join(known) or 'none'}")
+def _folder(airframes_dir: Path | None) -> Traversable:
+    return resources.airframes() if airframes_dir is None else airframes_dir
+
+
+def load_airframe(name: str, airframes_dir: Path | None = None) -> AirframeSpec:
+    """Read ``<name>.yaml`` from ``airframes_dir`` (None: the packaged airframes)."""
+    folder = _folder(airframes_dir)
+    path = resources.find_yaml(folder, name)
+    if path is None:
+        known = ", ".join(resources.yaml_names(folder)) or "none"
+        raise AirframeError(f"{name!r}: no such airframe in {folder}; known airframes: {known}")
     try:
         return AirframeSpec.model_validate(yaml.safe_load(path.read_text(encoding="utf-8")))
     except (ValidationError, yaml.YAMLError) as err:
         raise AirframeError(f"{path}: {err}") from None
+
+
+def aircraft_path(
+    airframe: AirframeSpec, airframes_dir: Path | None = None
+) -> AbstractContextManager[Path | None]:
+    """The airframe's JSBSim aircraft directory as a real path while the context lasts (JSBSim reads
+    files, not resources; an installed wheel has them on disk anyway); None = jsbsim's own models."""
+    if airframe.aircraft_dir is None:
+        return nullcontext()
+    return as_file(_folder(airframes_dir) / airframe.aircraft_dir)

@@ -13,10 +13,11 @@ import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
+from pathlib import Path
 
 import jsbsim
 
-from sim.fdm.config import AirframeSpec, FdmConfig, load_airframe
+from sim.fdm.config import AirframeSpec, FdmConfig, aircraft_path, load_airframe
 
 FT_TO_M = 0.3048
 LBF_TO_N = 4.4482216152605
@@ -162,11 +163,16 @@ class JsbsimQuad:
 
     def _load(self) -> jsbsim.FGFDMExec:
         jsbsim.FGJSBBase().debug_lvl = 0
-        with _captured_c_output() as output:
-            fdm = jsbsim.FGFDMExec(None)
+        with (
+            _captured_c_output() as output,
+            aircraft_path(self.airframe, self.config.airframes_dir) as aircraft_dir,
+        ):
+            # jsbsim looks for its own data only in the site directories, which misses a jsbsim on
+            # sys.path alone (PYTHONPATH, a .pth entry); its package directory is that data root.
+            fdm = jsbsim.FGFDMExec(str(Path(jsbsim.__file__).parent))
             fdm.set_debug_level(0)
-            if self.airframe.aircraft_dir is not None:
-                fdm.set_aircraft_path(str((self.config.airframes_dir / self.airframe.aircraft_dir).resolve()))
+            if aircraft_dir is not None:
+                fdm.set_aircraft_path(str(aircraft_dir.resolve()))
             fdm.set_dt(self.config.dt_s)  # before load_model: lags and filters take the step at load time
             loaded = fdm.load_model(self.airframe.jsbsim_model)
         if not loaded:

@@ -1,0 +1,1 @@
+"""The packaged airframes (installed as ``sim.airframes``; see companion/resources.py)."""
