@@ -71,13 +71,15 @@ def cmd_perf(args: argparse.Namespace) -> int:
         from sim.world.generator import generate_scene
 
         result = benchmark_render(generate_scene(args.seed, None), seconds=args.seconds)
+    elif args.what in ("actions", "px4"):
+        result = _perf_actions(args)
     else:
         from sim.autopilot.perf import measure_realtime_factor
         from sim.sitl import perf_sitl_flight
 
         result = {
             "autopilot": measure_realtime_factor(),
-            "flight": perf_sitl_flight(args.actions, args.episode_index, args.speed),
+            "flight": perf_sitl_flight(args.actions, args.episode_index, args.speed or 3.0),
         }
     if args.json:
         _print_json(result)
@@ -85,6 +87,37 @@ def cmd_perf(args: argparse.Namespace) -> int:
         for k, v in result.items():
             print(f"{k}: {v}")
     return 0
+
+
+def _perf_actions(args: argparse.Namespace) -> dict[str, Any]:
+    """``perf actions --connect URL``: any autopilot; ``perf px4``: a PX4 SITL started from ``--px4``."""
+    import asyncio
+
+    from companion.vehicle.perf import perf_actions
+
+    def progress(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
+    if args.what == "actions":
+        if not args.connect:
+            raise ConfigError("perf actions: give --connect URL (the autopilot's MAVSDK connection string)")
+        return asyncio.run(perf_actions(args.connect, repeats=args.repeats, progress=progress))
+    from sim.px4sih import Px4Sih, Px4SihError, find_px4_sih
+
+    root = Path(args.px4) if args.px4 else find_px4_sih()
+    if root is None or not (root / "px4-sih").is_file():
+        raise ConfigError(
+            "perf px4: no PX4 SITL folder (one holding the px4-sih script): give --px4 DIR "
+            "or set AEROBELIEF_PX4_SIH"
+        )
+    speed = args.speed or 1.0
+    try:
+        with Px4Sih(root, instance=args.instance, speed=speed) as px4:
+            progress(f"PX4 SITL (SIH) instance {args.instance} at speed {speed:g}, pid {px4.pid}")
+            result = asyncio.run(perf_actions(px4.url, repeats=args.repeats, progress=progress))
+    except Px4SihError as err:
+        raise ConfigError(f"perf px4: {err}") from None
+    return {"px4": {"folder": str(root), "speed": speed, "instance": args.instance}, **result}
 
 
 def cmd_episodes(args: argparse.Namespace) -> int:
@@ -361,7 +394,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     perf = sub.add_parser("perf", help="benchmarks printing JSON")
-    perf.add_argument("what", choices=["core", "render", "sitl", "vlm"])
+    perf.add_argument("what", choices=["core", "render", "sitl", "vlm", "actions", "px4"])
     perf.add_argument("--endpoint", default=None, help="perf vlm: OpenAI-compatible base URL")
     perf.add_argument("--model", default="Qwen/Qwen3-VL-8B-Instruct", help="perf vlm: served model name")
     perf.add_argument("--views", type=int, default=8, help="perf vlm: number of view requests")
@@ -371,7 +404,13 @@ def build_parser() -> argparse.ArgumentParser:
     perf.add_argument("--seconds", type=float, default=2.0)
     perf.add_argument("--actions", type=int, default=5, help="perf sitl: actions of the short flight")
     perf.add_argument("--episode-index", type=int, default=None, help="perf sitl: dev episode flown")
-    perf.add_argument("--speed", type=float, default=3.0, help="perf sitl: autopilot speed-up")
+    perf.add_argument(
+        "--speed", type=float, default=None, help="autopilot speed-up (perf sitl: 3, perf px4: 1)"
+    )
+    perf.add_argument("--connect", default=None, help="perf actions: MAVSDK connection string")
+    perf.add_argument("--px4", default=None, help="perf px4: PX4 SITL folder (default ../shared/px4-sih)")
+    perf.add_argument("--instance", type=int, default=0, help="perf px4: PX4 instance (ports 14540+i)")
+    perf.add_argument("--repeats", type=int, default=3, help="perf actions/px4: rounds of every action")
     perf.set_defaults(func=cmd_perf)
 
     eps = sub.add_parser("episodes", help="generate or inspect episode sets")

@@ -253,6 +253,8 @@ class MissionSupervisor:
             result: ActionResult = await self.vehicle.execute(decision.action)
             record["achieved"] = result.achieved.as_dict()
             record["duration_s"] = round(result.duration_s, 3)
+            if result.note:
+                record["execution"] = result.note
             self.recorder.on_step(record)
             step += 1
             state = await self.vehicle.state()

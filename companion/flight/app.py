@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from mavsdk.asyncio.plugins.server_utility import StatusTextType
+
 from companion.agent import Agent
 from companion.config import MissionConfig
 from companion.flight.cameras import NO_DEPTH
@@ -80,6 +82,47 @@ class FlightSetup:
     """Ground-station link (``mqtt://host:port``); None: flight log only."""
     handle_signals: bool = True
     """Install SIGINT/SIGTERM handlers that abort the mission (only in the main thread)."""
+
+
+_TERMINATIONS = {
+    "stop": "target verified, stop",
+    "step_limit": "not found: action limit reached",
+    "aborted": "mission aborted",
+    "collision": "collision",
+}
+
+
+def status_text(kind: str, data: dict[str, Any], target: TargetSpec) -> tuple[StatusTextType, str] | None:
+    """The STATUSTEXT (severity, text) an operator sees in QGroundControl for a flight event, if any."""
+    if kind == "mission_start":
+        return StatusTextType.NOTICE, f"AeroBelief: mission start, find {target.name}"
+    if kind == "mission_end":
+        termination = str(data.get("termination"))
+        severity = StatusTextType.NOTICE if termination == "stop" else StatusTextType.WARNING
+        return severity, f"AeroBelief: {_TERMINATIONS.get(termination, termination)}"
+    if kind == "abort_requested":
+        return StatusTextType.WARNING, f"AeroBelief: abort: {data.get('reason')}"
+    if kind == "failsafe":
+        return StatusTextType.CRITICAL, f"AeroBelief: failsafe: {data.get('note')}"
+    if kind == "error":
+        return StatusTextType.ERROR, f"AeroBelief: error: {data.get('error')}"
+    return None
+
+
+class StatusTextRecorder:
+    """Sends the flight events an operator must see to the ground station as STATUSTEXT."""
+
+    def __init__(self, vehicle: MavsdkVehicle, target: TargetSpec) -> None:
+        self.vehicle = vehicle
+        self.target = target
+
+    def on_step(self, record: dict[str, Any]) -> None:
+        pass
+
+    def on_event(self, kind: str, data: dict[str, Any]) -> None:
+        line = status_text(kind, data, self.target)
+        if line is not None:
+            self.vehicle.announce(line[1], line[0])
 
 
 class FlightApp:
@@ -165,7 +208,8 @@ class FlightApp:
         meta = {**s.meta, "connect": s.url, "agl_source": self.agl_source}
         self._log = FlightLog(s.flight_dir, meta=meta, fsync=telemetry.flight_log_fsync)
         collector = _Collector()
-        self._recorder = _Recorders([self._log, collector])
+        inner: list[MissionRecorder] = [self._log, collector, StatusTextRecorder(self.mavsdk, s.target)]
+        self._recorder = _Recorders(inner)
         started = time.monotonic()
         outcome: MissionOutcome | None = None
         mission_wall_s = 0.0
@@ -177,7 +221,7 @@ class FlightApp:
                     self._event("connected", url=s.url)
                     base_rig: CameraRig = s.rig
                     if s.broker_url:
-                        link = make_link(self, telemetry, s.rig, [self._log, collector])
+                        link = make_link(self, telemetry, s.rig, inner)
                         base_rig = link.tap
                         self._recorder = link.recorder
                     taps = [self._agl.update] if self._agl is not None else []

@@ -7,6 +7,9 @@ from typing import Protocol
 
 from companion.types import Action, Pose
 
+INEXACT = "inexact"
+"""Prefix of an ``ActionResult.note`` for an action that did not settle at its commanded pose in time."""
+
 
 @dataclass(frozen=True, slots=True)
 class VehicleState:
@@ -28,7 +31,14 @@ class ActionResult:
     duration_s: float
     collided: bool = False
     completed: bool = True
+    """False when the action was not flown to its end (crash, failsafe, cut short)."""
     note: str = ""
+
+    @property
+    def inexact(self) -> bool:
+        """Flown, but it did not settle at the commanded pose in time (the vehicle goes on from the pose it
+        achieved); ``note`` says by how much it missed."""
+        return self.note.startswith(INEXACT)
 
 
 class Vehicle(Protocol):

@@ -29,6 +29,7 @@ import functools
 import logging
 import math
 import time
+from collections import deque
 from collections.abc import AsyncIterator, Awaitable, Callable
 from dataclasses import dataclass
 from typing import Any, TypeVar
@@ -39,13 +40,15 @@ from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.geofence import FenceType, GeofenceAsync, GeofenceData, Point, Polygon
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, VelocityNedYaw
 from mavsdk.asyncio.plugins.param import ParamAsync
+from mavsdk.asyncio.plugins.server_utility import ServerUtilityAsync, StatusTextType
 from mavsdk.asyncio.plugins.telemetry import FlightMode, LandedState, TelemetryAsync
 from pydantic import Field
 
 from companion.configbase import StrictModel
 from companion.geometry import GeoPoint, local_ne_to_global
 from companion.types import Action, ActionSteps, Pose, commanded_pose, wrap_deg
-from companion.vehicle.base import ActionResult, VehicleState
+from companion.vehicle.base import INEXACT, ActionResult, VehicleState
+from companion.vehicle.trajectory import PX4_LIMIT_DEFAULTS, AutopilotLimits, MotionProfile
 
 # --------------------------------------------------------------------------------------------------
 # The vehicle
@@ -72,27 +75,43 @@ class MavsdkVehicleConfig(StrictModel):
     land_timeout_s: float = Field(120.0, gt=0)
     mode_change_timeout_s: float = Field(5.0, gt=0)
     """A requested flight mode must show in the heartbeat within this."""
-    action_timeout_s: float = Field(40.0, gt=0)
-    """A discrete action that has not arrived by then ends as not completed."""
     telemetry_timeout_s: float = Field(2.0, gt=0)
     """No position update for this long counts as a lost link."""
     telemetry_rate_hz: float = Field(50.0, gt=0)
     """Requested rate of position, velocity and attitude telemetry."""
-    position_gain_1_s: float = Field(1.2, gt=0)
-    """Velocity command per metre of remaining displacement (the linear tail of the approach)."""
-    max_horizontal_speed_m_s: float = Field(3.0, gt=0)
-    max_vertical_speed_m_s: float = Field(1.5, gt=0)
-    horizontal_decel_m_s2: float = Field(1.5, gt=0)
-    """Braking the approach profile allows: v <= sqrt(2 a d) (keeps the autopilot's lag from overshooting)."""
-    vertical_decel_m_s2: float = Field(1.0, gt=0)
-    arrival_tolerance_m: float = Field(0.01, gt=0)
-    """An action has arrived within this 3-D distance of its commanded position ..."""
-    arrival_speed_m_s: float = Field(0.05, gt=0)
-    """... while moving slower than this ..."""
-    arrival_yaw_tolerance_deg: float = Field(0.5, gt=0)
-    """... and within this of its commanded heading ..."""
+    profile_fraction: float = Field(1.0, gt=0, le=1.0)
+    """Share of the autopilot's own limits (``AutopilotLimits``, read from its MPC_* parameters) that an
+    action's motion profile uses. PX4 tracks a profile at its full limits with a lag of about 0.25 s."""
+    max_horizontal_speed_m_s: float = Field(5.0, gt=0)
+    """Cap on the profile's horizontal speed below MPC_XY_VEL_MAX (a 5 m move peaks at 2.9 m/s anyway)."""
+    position_gain_1_s: float = Field(1.5, gt=0)
+    """Velocity correction per metre between the profile's reference and the estimate. PX4's velocity
+    loop alone leaves 20 % of a 3 m/s step untracked after 4 s and drifts 0.1 m/s on a zero setpoint
+    (measured on PX4 SITL/SIH), so the profile is closed on position."""
+    velocity_lead_s: float = Field(0.25, ge=0, le=1.0)
+    """The velocity feed-forward is taken this far ahead on the profile: PX4's velocity response to a
+    step lags by about this (0.3 s to 15 % of a 3 m/s step, measured)."""
+    yaw_lead_s: float = Field(0.25, ge=0, le=1.0)
+    """The same for the heading setpoint (PX4 reached 7 % of a 90 deg yaw step after 0.3 s)."""
+    arrival_tolerance_m: float = Field(1.0, gt=0)
+    """An action has arrived within this 3-D distance of its commanded position (by the estimate) ...
+    PX4's own position controller holding one setpoint stays within 1.0 m of it 95 % of the time (median
+    0.61 m, PX4 SITL/SIH): a tighter test waits on the estimator's wander, not on the vehicle. With it the
+    actions on PX4 end 0.3-0.5 m from their commanded position (``aerobelief perf px4``)."""
+    arrival_speed_m_s: float = Field(0.3, gt=0)
+    """... while its position estimate moves slower than this over ``arrival_window_s`` ... The reported
+    velocity is not used: after a move PX4's estimate reported 0.55 m/s for 2 s while its position
+    estimate moved 0.07 m/s (PX4 SITL/SIH, EKF2). Holding still, PX4 drifts 0.09 m/s (median)."""
+    arrival_window_s: float = Field(0.4, gt=0)
+    """... (the window over which that speed is taken) ..."""
+    arrival_yaw_tolerance_deg: float = Field(3.0, gt=0)
+    """... within this of its commanded heading (PX4 holding: yaw error p95 1.0 deg; a 15 deg step
+    overshoots by 4 deg and reaches 3 deg of its setpoint after 0.76 s) ..."""
     arrival_updates: int = Field(3, ge=1)
-    """... for this many consecutive telemetry updates."""
+    """... for this many consecutive telemetry updates (60 ms at 50 Hz)."""
+    settle_timeout_s: float = Field(4.0, gt=0)
+    """Time after the profile's end for the arrival test to pass; past it the action ends ``inexact``
+    with the pose it achieved, and the mission goes on from there."""
     distance_sensor_max_age_s: float = Field(0.5, gt=0)
     """A rangefinder reading older than this is ignored for the height above ground."""
     watchdog_timeout_s: float = Field(30.0, gt=0)
@@ -100,6 +119,8 @@ class MavsdkVehicleConfig(StrictModel):
     watchdog_period_s: float = Field(0.5, gt=0)
     crash_text_prefix: str = "CRASH"
     """STATUSTEXT prefix by which the autopilot reports a crash (the project's SITL uses it)."""
+    status_text_timeout_s: float = Field(2.0, gt=0)
+    """Bound on sending one STATUSTEXT to the ground station; on close, on sending what is still queued."""
     mavsdk_log_level: int = logging.WARNING
     """MAVSDK's own log lines go to Python logging (logger ``mavsdk``) from this level up."""
 
@@ -181,6 +202,12 @@ class MavsdkVehicle:
         self._seen_offboard = False
         self._executing = False
         self._last_decision_s = time.monotonic()
+        self._server_utility: ServerUtilityAsync | None = None
+        self._announcements: asyncio.Queue[tuple[StatusTextType, str]] = asyncio.Queue()
+        self.announced: list[str] = []
+        """STATUSTEXT lines sent to the ground station, in order."""
+        self.limits: AutopilotLimits | None = None
+        """The autopilot's motion limits (``read_limits()``; read at the first action otherwise)."""
 
     # ------------------------------------------------------------------ plumbing
 
@@ -239,11 +266,13 @@ class MavsdkVehicle:
             GeofenceAsync(system),
             ParamAsync(system),
         )
+        self._server_utility = ServerUtilityAsync(system)
         log.info("connected to an autopilot on %s", url)
 
     async def close(self) -> None:
         """Drop the link (the autopilot's own failsafes take over if it was flying offboard)."""
         self._plugins = None
+        self._server_utility = None
         if self._mavsdk is not None:
             self._mavsdk.destroy()
             self._mavsdk = None
@@ -262,6 +291,9 @@ class MavsdkVehicle:
                         await self._monitor_ready.wait()
                     yield self
                 finally:
+                    with contextlib.suppress(TimeoutError):
+                        async with asyncio.timeout(self.config.status_text_timeout_s):
+                            await self._announcements.join()
                     watcher.cancel()
         finally:
             await self.close()
@@ -298,6 +330,7 @@ class MavsdkVehicle:
                 tg.create_task(self._watch(tel.subscribe_distance_sensor(), self._on_distance))
                 tg.create_task(self._watch(tel.subscribe_status_text(), self._on_status_text))
                 tg.create_task(self._watchdog())
+                tg.create_task(self._announcer())
         finally:
             self._monitoring = False
             self._monitor_ready.clear()
@@ -386,6 +419,24 @@ class MavsdkVehicle:
                     await self.hold()
                 except VehicleError as err:
                     log.error("watchdog hold failed: %s", err)
+
+    def announce(self, text: str, severity: StatusTextType = StatusTextType.INFO) -> None:
+        """Queue a STATUSTEXT from this onboard computer for the ground station (QGroundControl shows it;
+        PX4 forwards it from the offboard link to its ground-station link). Never blocks."""
+        self._announcements.put_nowait((severity, text[:50]))  # MAVLink STATUSTEXT carries 50 characters
+
+    async def _announcer(self) -> None:
+        while True:
+            severity, text = await self._announcements.get()
+            try:
+                if self._server_utility is not None:
+                    send = functools.partial(self._server_utility.send_status_text, severity, text)
+                    await self._call("status text", send, self.config.status_text_timeout_s)
+                    self.announced.append(text)
+            except VehicleError as err:
+                log.warning("%s", err)
+            finally:
+                self._announcements.task_done()
 
     def note_decision(self) -> None:
         """Tell the staleness watchdog that the decision loop is alive (``execute`` does this itself)."""
@@ -567,43 +618,92 @@ class MavsdkVehicle:
         self._expect_offboard = False
         await self._call("return to launch", action.return_to_launch)
 
-    def _velocity_toward(self, target: Pose) -> tuple[float, float, float]:
-        """Approach profile along each axis group: v = min(v_max, k d, sqrt(2 a d)) towards the target."""
-        cfg, t = self.config, self._t
-        dn, de, dd = target.north_m - t.north_m, target.east_m - t.east_m, target.down_m - t.down_m
-        dh = math.hypot(dn, de)
-        k = cfg.position_gain_1_s
-        vh = min(cfg.max_horizontal_speed_m_s, k * dh, math.sqrt(2.0 * cfg.horizontal_decel_m_s2 * dh))
-        vn, ve = (dn / dh * vh, de / dh * vh) if dh > 1e-6 else (0.0, 0.0)
-        vv = min(cfg.max_vertical_speed_m_s, k * abs(dd), math.sqrt(2.0 * cfg.vertical_decel_m_s2 * abs(dd)))
-        return vn, ve, math.copysign(vv, dd)
+    async def read_limits(self) -> AutopilotLimits:
+        """The autopilot's motion limits from its MPC_* parameters (PX4's default for any it lacks)."""
+        params: dict[str, float] = {}
+        for name in PX4_LIMIT_DEFAULTS:
+            try:
+                params[name] = float(await self.get_parameter(name))
+            except VehicleError as err:
+                log.info("%s; using PX4's default %s", err, PX4_LIMIT_DEFAULTS[name])
+        self.limits = AutopilotLimits.from_params(params)
+        return self.limits
+
+    def _autopilot_time_s(self) -> float:
+        """The autopilot's clock (its attitude timestamps), or ours before the first one."""
+        stamp_us = self._t.attitude_timestamp_us
+        return stamp_us / 1e6 if stamp_us > 0 else time.monotonic()
 
     async def _fly_to(self, target: Pose) -> tuple[bool, str]:
-        """Close the loop on telemetry until ``target`` is reached; (completed, note)."""
-        cfg, t = self.config, self._t
-        deadline = time.monotonic() + cfg.action_timeout_s
+        """Fly a motion profile to ``target`` as velocity setpoints closed on the position estimate, then
+        settle; (completed, note), the note starting ``inexact:`` when it did not settle in time. Times run on
+        the autopilot's clock, so a SITL autopilot faster than real time flies the same profile."""
+        cfg = self.config
+        limits = (self.limits or await self.read_limits()).scaled(
+            cfg.profile_fraction, cfg.max_horizontal_speed_m_s
+        )
+        start = self.pose()
+        delta = (target.north_m - start.north_m, target.east_m - start.east_m, target.down_m - start.down_m)
+        length = math.sqrt(sum(x * x for x in delta))
+        unit = tuple(x / length for x in delta) if length > 1e-6 else (0.0, 0.0, 0.0)
+        _, line_limits = limits.for_motion(math.hypot(delta[0], delta[1]), delta[2], 0.0)
+        path = MotionProfile.plan(length, line_limits)
+        turn = MotionProfile.plan(wrap_deg(target.yaw_deg - start.yaw_deg), limits.yaw)
+        duration_s = max(path.duration_s, turn.duration_s)
+        k = cfg.position_gain_1_s
+        start_ned = (start.north_m, start.east_m, start.down_m)
+        t0 = self._autopilot_time_s()
         settled = 0
+        track: deque[tuple[float, float, float, float]] = deque()
         while True:
             if self.crashed.is_set():
                 return False, f"crash: {self.crash_text}"
             if self.failsafe.is_set():
                 return False, f"failsafe: autopilot switched to {self.failsafe_mode}"
-            if time.monotonic() > deadline:
-                return False, f"not arrived within {cfg.action_timeout_s:.0f} s"
+            now_s = self._autopilot_time_s()
+            elapsed_s = now_s - t0
             here = self.pose()
-            distance = here.distance_to(target.north_m, target.east_m, target.down_m)
-            speed = math.sqrt(t.v_north_m_s**2 + t.v_east_m_s**2 + t.v_down_m_s**2)
-            yaw_error = abs(wrap_deg(target.yaw_deg - here.yaw_deg))
-            arrived = (
-                distance <= cfg.arrival_tolerance_m
-                and speed <= cfg.arrival_speed_m_s
-                and yaw_error <= cfg.arrival_yaw_tolerance_deg
-            )
-            settled = settled + 1 if arrived else 0
-            if settled >= cfg.arrival_updates:
-                await self._send_velocity(0.0, 0.0, 0.0, target.yaw_deg)
-                return True, ""
-            await self._send_velocity(*self._velocity_toward(target), target.yaw_deg)
+            error_m = here.distance_to(target.north_m, target.east_m, target.down_m)
+            yaw_error_deg = abs(wrap_deg(target.yaw_deg - here.yaw_deg))
+            track.append((now_s, here.north_m, here.east_m, here.down_m))
+            while len(track) > 2 and track[1][0] <= now_s - cfg.arrival_window_s:
+                track.popleft()
+            if elapsed_s >= duration_s:
+                then = track[0]
+                span_s = now_s - then[0]
+                speed = (
+                    here.distance_to(then[1], then[2], then[3]) / span_s
+                    if span_s >= 0.5 * cfg.arrival_window_s
+                    else math.inf
+                )
+                arrived = (
+                    error_m <= cfg.arrival_tolerance_m
+                    and speed <= cfg.arrival_speed_m_s
+                    and yaw_error_deg <= cfg.arrival_yaw_tolerance_deg
+                )
+                settled = settled + 1 if arrived else 0
+                late = elapsed_s > duration_s + cfg.settle_timeout_s
+                if settled >= cfg.arrival_updates or late:
+                    await self._send_velocity(0.0, 0.0, 0.0, target.yaw_deg)
+                    if settled >= cfg.arrival_updates:
+                        return True, ""
+                    return True, (
+                        f"{INEXACT}: {error_m:.2f} m, {yaw_error_deg:.1f} deg from the commanded pose and "
+                        f"{speed:.2f} m/s after {elapsed_s:.1f} s (least time {duration_s:.1f} s)"
+                    )
+            along_m, _ = path.at(elapsed_s)
+            _, feed_m_s = path.at(elapsed_s + cfg.velocity_lead_s)
+            here_ned = (here.north_m, here.east_m, here.down_m)
+            v = [
+                u * feed_m_s + k * (s0 + u * along_m - h)
+                for u, s0, h in zip(unit, start_ned, here_ned, strict=True)
+            ]
+            v_h = math.hypot(v[0], v[1])
+            if v_h > limits.horizontal.speed:
+                v[0], v[1] = v[0] / v_h * limits.horizontal.speed, v[1] / v_h * limits.horizontal.speed
+            v[2] = min(max(v[2], -limits.up.speed), limits.down.speed)
+            yaw_sp = wrap_deg(start.yaw_deg + turn.at(elapsed_s + cfg.yaw_lead_s)[0])
+            await self._send_velocity(v[0], v[1], v[2], yaw_sp)
             if not await self._next_position():
                 return False, f"no telemetry for {cfg.telemetry_timeout_s:.1f} s"
 

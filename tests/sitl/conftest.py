@@ -54,4 +54,4 @@ def start_sitl(tmp_path: Path) -> Iterator[Callable[..., Sitl]]:
 @pytest.fixture
 def vehicle_config() -> MavsdkVehicleConfig:
     """Timeouts sized for a loaded 2-core test machine."""
-    return MavsdkVehicleConfig(connect_timeout_s=20.0, ready_timeout_s=30.0, action_timeout_s=30.0)
+    return MavsdkVehicleConfig(connect_timeout_s=20.0, ready_timeout_s=30.0)

@@ -1,0 +1,72 @@
+"""The MAVSDK vehicle against a real PX4 (SITL with SIH): connect, health, home, fence, every action, land.
+
+These are the checks the project's own autopilot cannot give: PX4's estimator, controllers, limits and
+failsafes are the ones a user flies.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable
+
+import pytest
+from mavsdk.asyncio.plugins.geofence import GeofenceAsync
+
+from companion.geometry import local_ne_to_global
+from companion.safety.geofence import Geofence
+from companion.types import ActionSteps
+from companion.vehicle.mavsdk_vehicle import MavsdkVehicle, MavsdkVehicleConfig
+from companion.vehicle.perf import ROUND, action_errors, least_time_s
+from sim.px4sih import Px4Sih
+
+from .conftest import GcsListener
+
+pytestmark = [pytest.mark.px4, pytest.mark.slow]
+
+
+def test_every_action_on_px4_within_the_arrival_tolerances(
+    px4: Callable[..., Px4Sih], gcs: Callable[[int], GcsListener]
+) -> None:
+    sim = px4(speed=2.0)
+    ground = gcs(sim.sysid)
+    config = MavsdkVehicleConfig()
+    steps = ActionSteps()
+    vehicle = MavsdkVehicle(config, steps)
+
+    async def fly() -> None:
+        async with vehicle.session(sim.url):
+            await vehicle.wait_ready()
+            assert vehicle.home is not None
+            limits = await vehicle.read_limits()
+            assert limits.source["MPC_ACC_HOR"] == pytest.approx(3.0)  # read from PX4, not our default
+            here = vehicle.pose()
+            fence = Geofence.box(here.north_m, here.east_m, 50.0, 2.0, 120.0)
+            await vehicle.upload_geofence(list(fence.vertices_ne))
+            assert vehicle._plugins is not None
+            downloaded = await asyncio.wait_for(GeofenceAsync.download_geofence(vehicle._plugins[3]), 10)
+            points = [(p.latitude_deg, p.longitude_deg) for p in downloaded.polygons[0].points]
+            expected = [local_ne_to_global(vehicle.home, n, e)[:2] for n, e in fence.vertices_ne]
+            assert len(points) == len(expected)
+            for got, want in zip(points, expected, strict=True):
+                assert got == pytest.approx(want, abs=1e-6)
+
+            await vehicle.arm_and_takeoff(10.0)
+            await vehicle.start_offboard()
+            vehicle.announce("AeroBelief: test flight")
+            for action in ROUND:
+                result = await vehicle.execute(action)
+                error_m, yaw_error_deg = action_errors(result)
+                assert result.completed, result.note
+                assert not result.inexact, f"{action}: {result.note}"
+                assert error_m <= config.arrival_tolerance_m, action
+                assert yaw_error_deg <= config.arrival_yaw_tolerance_deg, action
+                # speed 2: the profile runs on PX4's clock, so a move takes about half its least time
+                assert result.duration_s <= 1.3 * least_time_s(vehicle, action, steps) / sim.speed + 1.0
+            await vehicle.hold()
+            await vehicle.land()
+            await vehicle.wait_for("auto-disarm", lambda: not vehicle.armed, 20.0)
+
+    asyncio.run(fly())
+    assert vehicle.announced == ["AeroBelief: test flight"]  # sent as this onboard computer's STATUSTEXT
+    assert [mode for _, mode in ground.modes][-1] in {"HOLD", "LAND"}  # disarmed after the auto-land
+    assert "OFFBOARD" in [mode for _, mode in ground.modes]
