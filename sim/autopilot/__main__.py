@@ -23,6 +23,16 @@ def _origin(text: str) -> tuple[float, float, float]:
     raise argparse.ArgumentTypeError(f"{text!r}: expected NORTH_M,EAST_M,UP_M (three numbers)")
 
 
+def _wind(text: str) -> tuple[float, float]:
+    parts = text.split(",")
+    try:
+        if len(parts) == 2:
+            return float(parts[0]), float(parts[1])
+    except ValueError:
+        pass
+    raise argparse.ArgumentTypeError(f"{text!r}: expected NORTH_M_S,EAST_M_S (two numbers)")
+
+
 def parse_args(argv: list[str] | None = None) -> tuple[AutopilotConfig, SceneCollisionConfig | None]:
     d = AutopilotConfig()
     ap = argparse.ArgumentParser(prog="python -m sim.autopilot", description=__doc__)
@@ -54,6 +64,22 @@ def parse_args(argv: list[str] | None = None) -> tuple[AutopilotConfig, SceneCol
         metavar="N,E,UP",
         help="scene-frame position of home (metres; UP = the ground height there)",
     )
+    ap.add_argument(
+        "--estimator-seed", type=int, default=d.estimator.seed, help="seed of the state estimate's errors"
+    )
+    ap.add_argument(
+        "--perfect-estimate",
+        action="store_true",
+        help="fly and report the true state (no estimator error): the perfect servo, unlike PX4",
+    )
+    ap.add_argument(
+        "--wind",
+        type=_wind,
+        default=(d.wind.north_m_s, d.wind.east_m_s),
+        metavar="N,E",
+        help="mean wind, m/s towards north and east (default calm)",
+    )
+    ap.add_argument("--gust-sigma", type=float, default=d.wind.gust_sigma_m_s, help="gusts, m/s per axis")
     ap.add_argument("-v", "--verbose", action="store_true")
     a = ap.parse_args(argv)
     if (a.scene_seed is None) != (a.scene_kind is None):
@@ -94,6 +120,17 @@ def parse_args(argv: list[str] | None = None) -> tuple[AutopilotConfig, SceneCol
             },
             "tlog": a.tlog,
             "params": params,
+            "estimator": {
+                **d.estimator.model_dump(),
+                "enabled": not a.perfect_estimate,
+                "seed": a.estimator_seed,
+            },
+            "wind": {
+                **d.wind.model_dump(),
+                "north_m_s": a.wind[0],
+                "east_m_s": a.wind[1],
+                "gust_sigma_m_s": a.gust_sigma,
+            },
         }
     )
     return config, scene

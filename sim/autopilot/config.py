@@ -32,7 +32,8 @@ class Px4Params(StrictModel):
     MPC_Z_P: float = 1.0
     """Vertical position gain (1/s)."""
     MPC_XY_VEL_P_ACC: float = 3.0
-    """Horizontal velocity P gain ((m/s^2)/(m/s)); PX4's 1.8 overshoots a 5 m step by 13 % here."""
+    """Horizontal velocity P gain ((m/s^2)/(m/s)); PX4 1.8, which here overshoots a 5 m reposition by
+    0.24 m and settles within 5 cm after 5.4 s (3.0: 0.11 m, 3.5 s), SIH's drag damping it there."""
     MPC_XY_VEL_I_ACC: float = 0.4
     """Horizontal velocity I gain ((m/s^2)/m)."""
     MPC_XY_VEL_D_ACC: float = 0.1
@@ -57,8 +58,25 @@ class Px4Params(StrictModel):
     """Landing descent speed (m/s)."""
     MPC_TILTMAX_AIR: float = 45.0
     """Tilt limit in flight (deg)."""
-    MPC_YAWRAUTO_MAX: float = 45.0
-    """Yaw rate limit of auto modes and offboard (deg/s)."""
+    MPC_ACC_HOR: float = 3.0
+    """Horizontal acceleration of auto modes (m/s^2; PX4 3.0); here also of offboard setpoints, which PX4
+    does not shape but whose measured rise on SIH it matches (``sim.autopilot.responses``)."""
+    MPC_ACC_HOR_MAX: float = 5.0
+    """Horizontal acceleration of manual position mode (m/s^2; PX4 5.0; read and written only: no
+    manual mode here)."""
+    MPC_JERK_AUTO: float = 4.0
+    """Jerk limit of auto modes (m/s^3; PX4 4.0)."""
+    MPC_JERK_MAX: float = 8.0
+    """Jerk limit of manual position mode (m/s^3; PX4 8.0); here that of offboard setpoints (with
+    MPC_JERK_AUTO's 4 the measured rise on SIH came 0.3 s late)."""
+    MPC_ACC_UP_MAX: float = 4.0
+    """Upward acceleration of auto modes (m/s^2; PX4 4.0)."""
+    MPC_ACC_DOWN_MAX: float = 3.0
+    """Downward acceleration of auto modes (m/s^2; PX4 3.0)."""
+    MPC_YAWRAUTO_MAX: float = 60.0
+    """Yaw rate limit of the heading setpoint in auto modes (deg/s; PX4 60)."""
+    MPC_YAWRAUTO_ACC: float = 20.0
+    """Yaw acceleration limit of the heading setpoint in auto modes (deg/s^2; PX4 20)."""
     MC_ROLL_P: float = 6.5
     """Roll attitude gain (1/s)."""
     MC_PITCH_P: float = 6.5
@@ -98,8 +116,9 @@ class ControllerConfig(StrictModel):
     """Rate loop I."""
     roll_pitch_rate_d: float = Field(0.15, ge=0)
     """Rate loop D on the measured rate (s)."""
-    yaw_rate_p_1_s: float = Field(6.0, gt=0)
-    """Yaw rate loop P."""
+    yaw_rate_p_1_s: float = Field(3.0, gt=0)
+    """Yaw rate loop P: 3 reproduces PX4's measured offboard yaw steps (90 deg in 1.0 s, 15 % overshoot;
+    see ``sim.autopilot.responses``); 6 turned without overshoot."""
     yaw_rate_i_1_s2: float = Field(2.0, ge=0)
     """Yaw rate loop I."""
     rate_integrator_limit_rad_s2: float = Field(5.0, gt=0)
@@ -124,6 +143,82 @@ class ControllerConfig(StrictModel):
     """RTL starts its landing over home once slower than this (and within NAV_ACC_RAD)."""
     takeoff_trigger_m_s: float = Field(0.2, gt=0)
     """A landed vehicle leaves ground idle when its velocity target climbs faster than this."""
+
+
+class EstimatorConfig(StrictModel):
+    """Errors of the state estimate the autopilot flies on and reports (EKF2's, not the truth).
+
+    Each error is first-order Gauss-Markov (exponentially correlated: ``sigma`` its standard deviation,
+    ``tau`` its correlation time) plus white noise drawn once per estimator sample. Defaults are sized
+    to PX4 main (2026-03, EKF2) on SITL + SIH, measured through MAVSDK: holding a zero-velocity setpoint
+    for 15 s, estimate minus truth varied by 0.19 m (median deviation, 3-D) and moved 0.3 m, the
+    velocity estimate was biased by ~0.1 m/s, the truth drifted 1.9 m; holding a position setpoint, the
+    reported error was 0.61 m (median) at 0.44 m/s. Ours, seeds 0-7: ``sim.autopilot.responses``.
+    """
+
+    enabled: bool = True
+    """False: the perfect servo (the estimate is the truth)."""
+    seed: int = 0
+    """Seed of the error processes: a run is reproducible."""
+    rate_hz: float = Field(50.0, gt=0)
+    """Estimator samples per simulated second (errors are held in between): LOCAL_POSITION_NED's 50 Hz."""
+    horizontal_position_sigma_m: float = Field(0.2, ge=0)
+    """Slow north and east position drift (GPS-like; over a 15 s hold it moves the error ~0.2 m)."""
+    horizontal_position_tau_s: float = Field(20.0, gt=0)
+    horizontal_wander_sigma_m: float = Field(0.3, ge=0)
+    """Faster north and east position wander, which the position loop chases: with it a held position
+    setpoint shows PX4's reported error (SIH: 0.61 m median, 0.44 m/s; ours ~0.3 m, ~0.3 m/s) and the
+    estimate-minus-truth spread of the zero-velocity hold (SIH: 0.19 m median deviation)."""
+    horizontal_wander_tau_s: float = Field(3.0, gt=0)
+    vertical_position_sigma_m: float = Field(0.1, ge=0)
+    """Down position error (baro-aided: half the horizontal drift)."""
+    vertical_position_tau_s: float = Field(20.0, gt=0)
+    position_smoothing_s: float = Field(0.5, ge=0)
+    """Low-pass time constant of the position errors: EKF2's position integrates its velocity between
+    GPS fusions, so it does not jump (a bare Gauss-Markov wander would move ~3 cm per sample)."""
+    horizontal_velocity_sigma_m_s: float = Field(0.2, ge=0)
+    """North and east velocity error: the controller holds the estimate, so the vehicle drifts by it,
+    and a held position sits off by it over MPC_XY_P (SIH: ~0.1 m/s bias against truth and 1.9 m of
+    true drift in a 15 s zero-velocity hold; 0.44 m/s reported in a position hold)."""
+    horizontal_velocity_tau_s: float = Field(5.0, gt=0)
+    vertical_velocity_sigma_m_s: float = Field(0.05, ge=0)
+    """Down velocity error (SIH: 0.5 m of vertical drift in 15 s)."""
+    vertical_velocity_tau_s: float = Field(5.0, gt=0)
+    yaw_sigma_deg: float = Field(0.4, ge=0)
+    """Heading error (magnetometer-aided EKF2: a few tenths of a degree)."""
+    yaw_tau_s: float = Field(10.0, gt=0)
+    position_noise_m: float = Field(0.005, ge=0)
+    """White noise per sample on each position axis."""
+    velocity_noise_m_s: float = Field(0.03, ge=0)
+    """White noise per sample on each velocity axis (SIH hold: reported speed median 0.086 m/s)."""
+    yaw_noise_deg: float = Field(0.2, ge=0)
+    """White noise per sample on the heading (SIH hold: yaw error median 0.16 deg, p95 0.64 deg)."""
+
+
+class WindConfig(StrictModel):
+    """Wind on the airframe (JSBSim's atmosphere: aerodynamic drag acts on the airspeed); default calm."""
+
+    north_m_s: float = 0.0
+    """Mean wind towards north (the air moves north; NED, like JSBSim's wind-north)."""
+    east_m_s: float = 0.0
+    """Mean wind towards east."""
+    down_m_s: float = 0.0
+    """Mean wind downwards."""
+    gust_sigma_m_s: float = Field(0.0, ge=0)
+    """Standard deviation of the gusts on each horizontal axis (0: steady wind)."""
+    gust_vertical_sigma_m_s: float = Field(0.0, ge=0)
+    """Standard deviation of the vertical gusts."""
+    gust_tau_s: float = Field(2.0, gt=0)
+    """Correlation time of the gusts (first-order filtered white noise)."""
+    seed: int = 1
+    """Seed of the gusts."""
+    rate_hz: float = Field(50.0, gt=0)
+    """Wind updates per simulated second."""
+
+    @property
+    def active(self) -> bool:
+        return any((self.north_m_s, self.east_m_s, self.down_m_s, self.gust_sigma_m_s,
+                    self.gust_vertical_sigma_m_s))  # fmt: skip
 
 
 class StreamRates(StrictModel):
@@ -182,6 +277,9 @@ class AutopilotConfig(StrictModel):
     )
     params: Px4Params = Px4Params()
     controller: ControllerConfig = ControllerConfig()
+    estimator: EstimatorConfig = EstimatorConfig()
+    """The state estimate's errors: telemetry and control use the estimate, collisions the truth."""
+    wind: WindConfig = WindConfig()
     fdm: FdmConfig = FdmConfig()
     """Physics, including the home position (``fdm.origin_*``: the origin of local NED)."""
     battery: BatteryConfig = BatteryConfig()

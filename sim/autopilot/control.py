@@ -24,8 +24,9 @@ class Setpoint:
     """What a flight mode asks for, NED and SI; NaN means "not set" (PX4's convention).
 
     A horizontal position needs both ``north_m`` and ``east_m``; without it the horizontal velocity
-    (0 if NaN) is tracked. Velocities given with a position are feed-forward. A finite ``yaw_rad`` wins
-    over ``yaw_rate_rad_s``; with neither, the heading is held.
+    (0 if NaN) is tracked. Velocities given with a position are feed-forward. A finite ``yaw_rad`` is
+    the heading, and ``yaw_rate_rad_s`` with it a feed-forward (PX4's yaw and yawspeed); a rate alone
+    turns the heading; with neither, the heading is held.
     """
 
     north_m: float = NAN
@@ -143,7 +144,7 @@ class Cascade:
         self.rate_max = (
             math.radians(p.get_float("MC_ROLLRATE_MAX")),
             math.radians(p.get_float("MC_PITCHRATE_MAX")),
-            math.radians(min(p.get_float("MC_YAWRATE_MAX"), p.get_float("MPC_YAWRAUTO_MAX"))),
+            math.radians(p.get_float("MC_YAWRATE_MAX")),
         )
 
     def reset(self, yaw_rad: float) -> None:
@@ -164,6 +165,21 @@ class Cascade:
 
     # ------------------------------------------------------------------ the loops
 
+    def speed_limits(self, sp: Setpoint) -> tuple[float, float, float]:
+        """(horizontal, climb, descent) speed limits of ``sp``: its own within the parameters'."""
+        h_max = (
+            min(sp.max_horizontal_speed_m_s, self.v_xy_max)
+            if _isset(sp.max_horizontal_speed_m_s)
+            else self.v_xy_max
+        )
+        up = min(sp.max_climb_speed_m_s, self.v_up_max) if _isset(sp.max_climb_speed_m_s) else self.v_up_max
+        dn = (
+            min(sp.max_descent_speed_m_s, self.v_dn_max)
+            if _isset(sp.max_descent_speed_m_s)
+            else self.v_dn_max
+        )
+        return h_max, up, dn
+
     def velocity_target(self, s: FdmState, sp: Setpoint) -> tuple[float, float, float]:
         """Position P (where a position is set) plus feed-forward, limited in speed."""
         if _isset(sp.north_m) and _isset(sp.east_m):
@@ -172,11 +188,7 @@ class Cascade:
         else:
             vn = sp.v_north_m_s if _isset(sp.v_north_m_s) else 0.0
             ve = sp.v_east_m_s if _isset(sp.v_east_m_s) else 0.0
-        h_max = (
-            min(sp.max_horizontal_speed_m_s, self.v_xy_max)
-            if _isset(sp.max_horizontal_speed_m_s)
-            else self.v_xy_max
-        )
+        h_max, up, dn = self.speed_limits(sp)
         h = math.hypot(vn, ve)
         if h > h_max > 0.0:
             vn, ve = vn * h_max / h, ve * h_max / h
@@ -184,19 +196,18 @@ class Cascade:
             vd = self.k_z * (sp.down_m - s.down_m) + (sp.v_down_m_s if _isset(sp.v_down_m_s) else 0.0)
         else:
             vd = sp.v_down_m_s if _isset(sp.v_down_m_s) else 0.0
-        up = min(sp.max_climb_speed_m_s, self.v_up_max) if _isset(sp.max_climb_speed_m_s) else self.v_up_max
-        dn = (
-            min(sp.max_descent_speed_m_s, self.v_dn_max)
-            if _isset(sp.max_descent_speed_m_s)
-            else self.v_dn_max
-        )
         return vn, ve, _clamp(vd, -up, dn)
 
     def update(
-        self, s: FdmState, sp: Setpoint, velocity_target: tuple[float, float, float] | None = None
+        self,
+        s: FdmState,
+        sp: Setpoint,
+        velocity_target: tuple[float, float, float] | None = None,
+        acceleration_ff: tuple[float, float, float] | list[float] = (0.0, 0.0, 0.0),
     ) -> list[float]:
         """One control step: rotor commands for the state ``s`` and the setpoint ``sp``
-        (``velocity_target``: ``self.velocity_target(s, sp)`` when the caller has it already)."""
+        (``velocity_target``: ``self.velocity_target(s, sp)`` or a shaped one; ``acceleration_ff``: the
+        shaped setpoint's own acceleration, NED, added to the velocity loop's output as PX4 does)."""
         dt, cfg, rotors = self.dt_s, self.config, self.rotors
         vn_sp, ve_sp, vd_sp = velocity_target or self.velocity_target(s, sp)
         self.velocity_setpoint = (vn_sp, ve_sp, vd_sp)
@@ -213,7 +224,7 @@ class Cascade:
         for k, (target, gains) in enumerate(((vn_sp, self.kv_xy), (ve_sp, self.kv_xy), (vd_sp, self.kv_z))):
             err = target - v[k]
             kp, ki, kd = gains
-            acc[k] = kp * err + self.i_vel[k] - kd * self.acc_filt[k]
+            acc[k] = kp * err + self.i_vel[k] - kd * self.acc_filt[k] + acceleration_ff[k]
             self.i_vel[k] = _clamp(self.i_vel[k] + ki * err * dt, -lim, lim)
 
         # Specific thrust vector (NED), tilt-limited, at least the minimum collective.
@@ -235,14 +246,15 @@ class Cascade:
         rz = (cr * spi * cy + sr * sy, cr * spi * sy - sr * cy, cr * cp)
 
         # Heading target.
+        yaw_ff = (
+            _clamp(sp.yaw_rate_rad_s, -self.rate_max[2], self.rate_max[2])
+            if _isset(sp.yaw_rate_rad_s)
+            else 0.0
+        )
         if _isset(sp.yaw_rad):
             self.yaw_target_rad = sp.yaw_rad
-            yaw_ff = 0.0
-        elif _isset(sp.yaw_rate_rad_s):
-            yaw_ff = _clamp(sp.yaw_rate_rad_s, -self.rate_max[2], self.rate_max[2])
-            self.yaw_target_rad += yaw_ff * dt
         else:
-            yaw_ff = 0.0
+            self.yaw_target_rad += yaw_ff * dt
         lead = math.radians(cfg.max_yaw_error_deg)
         yaw_err = math.remainder(self.yaw_target_rad - s.yaw_rad, math.tau)
         if abs(yaw_err) > lead:

@@ -1,6 +1,13 @@
 """Flight modes, arming, landing detection, failsafes and the geofence around the cascade: the vehicle
 logic of the simulated autopilot, free of MAVLink (the server translates messages into these calls).
 
+It flies on the state estimate (``state``: the truth plus ``EstimatorModel``'s errors, as PX4 flies on
+EKF2), so a held setpoint is held by the estimate and the vehicle (``truth``) wanders by its error;
+crashes and ground contact come from the physics. Auto modes shape their setpoints with PX4's limits
+(MPC_ACC_HOR, MPC_JERK_AUTO, MPC_ACC_UP_MAX, MPC_ACC_DOWN_MAX, MPC_YAWRAUTO_MAX, MPC_YAWRAUTO_ACC);
+offboard setpoints are shaped horizontally only (MPC_ACC_HOR, MPC_JERK_MAX): see
+``sim.autopilot.responses`` for why and for the comparison with PX4.
+
 Its timers (auto-disarm) run on simulated time; protocol timers (offboard loss) belong to the server,
 which keeps them on wall time.
 """
@@ -14,10 +21,13 @@ from enum import IntEnum, StrEnum
 from pymavlink.dialects.v20 import common as mavlink
 
 from companion.vehicle.mavsdk_vehicle import GeoPoint
-from sim.autopilot.config import ControllerConfig
+from sim.autopilot.config import ControllerConfig, EstimatorConfig, WindConfig
 from sim.autopilot.control import Cascade, Setpoint
+from sim.autopilot.estimator import EstimatorModel
 from sim.autopilot.geofence import Geofence
 from sim.autopilot.params import ParamStore
+from sim.autopilot.shaping import UNSHAPED, HeadingShaper, ShapeLimits, TrajectoryShaper, stopping_distance
+from sim.autopilot.wind import WindModel
 from sim.fdm.jsbsim_fdm import CrashReport, FdmState, JsbsimQuad
 
 NAN = math.nan
@@ -102,7 +112,7 @@ class FlightEvent:
 
 
 class FlightCore:
-    """One vehicle: FDM + cascade + modes. ``step()`` advances one physics step."""
+    """One vehicle: FDM + estimate + cascade + modes. ``step()`` advances one physics step."""
 
     def __init__(
         self,
@@ -111,6 +121,9 @@ class FlightCore:
         controller: ControllerConfig,
         home: GeoPoint,
         crash_text_prefix: str = "CRASH",
+        *,
+        estimator: EstimatorConfig | None = None,
+        wind: WindConfig | None = None,
     ) -> None:
         self.fdm = fdm
         self.params = params
@@ -118,8 +131,19 @@ class FlightCore:
         self.home = home
         self.crash_text_prefix = crash_text_prefix
         self.cascade = Cascade(fdm.rotor_map, params, controller, fdm.dt_s)
+        self.trajectory = TrajectoryShaper(fdm.dt_s)
+        self.heading = HeadingShaper(fdm.dt_s)
+        self._load_limits()
+        params.on_change(lambda _name: self._load_limits())
+        self.estimator = EstimatorModel(estimator or EstimatorConfig(), fdm.dt_s)
+        self.wind = WindModel(wind or WindConfig(), fdm.dt_s)
+        if self.wind.active:
+            fdm.set_wind_ned(*self.wind.wind_ned)
         self.geofence = Geofence(home)
-        self.state: FdmState = fdm.state()
+        self.truth: FdmState = fdm.state()
+        """The physics (for collisions, crashes and tests); nothing the vehicle reports."""
+        self.state: FdmState = self.estimator.estimate(self.truth)
+        """What the autopilot believes and reports: the estimate."""
         self.mode = FlightMode.HOLD
         self.armed = False
         self.landed = True
@@ -146,6 +170,8 @@ class FlightCore:
 
     def _set_mode(self, mode: FlightMode) -> None:
         if mode != self.mode:
+            if self.mode == FlightMode.OFFBOARD:  # offboard turns unshaped: the heading starts afresh
+                self.heading.reset(self.state.yaw_rad, self.state.yaw_rate_rad_s)
             self.mode = mode
             self.changed = True
 
@@ -227,11 +253,14 @@ class FlightCore:
     def hold(
         self, north_m: float = NAN, east_m: float = NAN, down_m: float = NAN, yaw_rad: float = NAN
     ) -> str | None:
-        """Hold here, or at the given point (DO_REPOSITION); NaN components keep the current value."""
+        """Hold at the given point (DO_REPOSITION), else where the vehicle can stop (PX4's braking stop
+        of Hold); NaN components keep the current value."""
         s = self.state
+        if not (math.isfinite(north_m) and math.isfinite(east_m)):
+            north_m, east_m = self._stopping_point(s)
         self._hold_at(
-            north_m if math.isfinite(north_m) else s.north_m,
-            east_m if math.isfinite(east_m) else s.east_m,
+            north_m,
+            east_m,
             down_m if math.isfinite(down_m) else s.down_m,
             yaw_rad if math.isfinite(yaw_rad) else s.yaw_rad,
         )
@@ -273,6 +302,15 @@ class FlightCore:
             action = OFFBOARD_LOSS_ACTIONS.get(self.params.get_int("COM_OBL_RC_ACT"), FlightMode.HOLD)
             self.failsafe(action, "offboard lost")
 
+    def _stopping_point(self, s: FdmState) -> tuple[float, float]:
+        """Where a horizontal stop from ``s`` within the auto-mode limits ends."""
+        speed = math.hypot(s.v_north_m_s, s.v_east_m_s)
+        if speed == 0.0:
+            return s.north_m, s.east_m
+        limits = self._auto_limits
+        k = stopping_distance(speed, 0.0, limits.horizontal_acc, limits.horizontal_jerk) / speed
+        return s.north_m + s.v_north_m_s * k, s.east_m + s.v_east_m_s * k
+
     def _hold_at(self, north_m: float, east_m: float, down_m: float, yaw_rad: float) -> None:
         self._target = (north_m, east_m, down_m)
         self._target_yaw = yaw_rad
@@ -288,20 +326,21 @@ class FlightCore:
             if abs(s.down_m - d) < p.get_float("NAV_MC_ALT_RAD"):
                 self._event(mavlink.MAV_SEVERITY_INFO, "Takeoff complete")
                 self._set_mode(FlightMode.HOLD)
-            return Setpoint(
-                n, e, d, yaw_rad=self._target_yaw, max_climb_speed_m_s=p.get_float("MPC_TKO_SPEED")
-            )
+            return self._auto_heading(Setpoint(n, e, d, max_climb_speed_m_s=p.get_float("MPC_TKO_SPEED")))
         if self.mode == FlightMode.LAND:
             return self._land_setpoint()
         if self.mode == FlightMode.RETURN_TO_LAUNCH:
             return self._rtl_setpoint(s)
-        return Setpoint(
-            n, e, d, yaw_rad=self._target_yaw, max_horizontal_speed_m_s=p.get_float("MPC_XY_CRUISE")
-        )
+        return self._auto_heading(Setpoint(n, e, d, max_horizontal_speed_m_s=p.get_float("MPC_XY_CRUISE")))
+
+    def _auto_heading(self, sp: Setpoint) -> Setpoint:
+        """``sp`` with the mode's heading, shaped by MPC_YAWRAUTO_MAX and MPC_YAWRAUTO_ACC."""
+        sp.yaw_rad, sp.yaw_rate_rad_s = self.heading.update(self._target_yaw, *self._yaw_limits)
+        return sp
 
     def _land_setpoint(self) -> Setpoint:
         n, e = self._land_ne
-        return Setpoint(n, e, v_down_m_s=self.params.get_float("MPC_LAND_SPEED"), yaw_rad=self._target_yaw)
+        return self._auto_heading(Setpoint(n, e, v_down_m_s=self.params.get_float("MPC_LAND_SPEED")))
 
     def _rtl_setpoint(self, s: FdmState) -> Setpoint:
         p = self.params
@@ -310,7 +349,7 @@ class FlightCore:
             if abs(-s.down_m - self._rtl_alt_m) < p.get_float("NAV_MC_ALT_RAD"):
                 self._rtl_phase = RtlPhase.RETURN
             n, e, _ = self._target
-            return Setpoint(n, e, -self._rtl_alt_m, yaw_rad=self._target_yaw)
+            return self._auto_heading(Setpoint(n, e, -self._rtl_alt_m))
         if self._rtl_phase == RtlPhase.RETURN:
             if (
                 math.hypot(s.north_m, s.east_m) < p.get_float("NAV_ACC_RAD")
@@ -318,31 +357,61 @@ class FlightCore:
             ):
                 self._rtl_phase = RtlPhase.LAND
                 self._land_ne = (0.0, 0.0)
-            return Setpoint(
-                0.0, 0.0, -self._rtl_alt_m, yaw_rad=self._target_yaw, max_horizontal_speed_m_s=cruise
-            )
+            return self._auto_heading(Setpoint(0.0, 0.0, -self._rtl_alt_m, max_horizontal_speed_m_s=cruise))
         return self._land_setpoint()
 
+    def _idle(self, s: FdmState, thrust_fraction: float) -> list[float]:
+        self.trajectory.reset(s)
+        self.heading.reset(s.yaw_rad, 0.0)
+        return self.cascade.idle(s, thrust_fraction)
+
+    def _load_limits(self) -> None:
+        """Refresh the shaping limits from the parameters (on every PARAM_SET)."""
+        p = self.params
+        acc, jerk = p.get_float("MPC_ACC_HOR"), p.get_float("MPC_JERK_AUTO")
+        self._auto_limits = ShapeLimits(
+            acc, jerk, p.get_float("MPC_ACC_UP_MAX"), p.get_float("MPC_ACC_DOWN_MAX"), jerk
+        )
+        # PX4 passes offboard setpoints to its controller unshaped; on SIH its measured response still
+        # rises at about MPC_ACC_HOR (drag against MPC_XY_VEL_P_ACC 1.8) and climbs unlimited. Our
+        # airframe has a twentieth of that drag, so the horizontal rise is shaped to match.
+        self._offboard_limits = UNSHAPED._replace(
+            horizontal_acc=acc, horizontal_jerk=p.get_float("MPC_JERK_MAX")
+        )
+        self._yaw_limits = (
+            math.radians(p.get_float("MPC_YAWRAUTO_MAX")),
+            math.radians(p.get_float("MPC_YAWRAUTO_ACC")),
+        )
+
+    def _shape(self, s: FdmState, sp: Setpoint) -> Setpoint:
+        """``sp`` as a trajectory within the mode's acceleration and jerk limits."""
+        limits = self._offboard_limits if self.mode == FlightMode.OFFBOARD else self._auto_limits
+        return self.trajectory.update(s, sp, limits, self.cascade.speed_limits(sp))
+
     def step(self) -> FdmState:
+        """One physics step; returns the new estimate (``truth`` holds the physics)."""
         s = self.state
         cfg = self.config
+        if self.wind.active and (wind := self.wind.update()) is not None:
+            self.fdm.set_wind_ned(*wind)
         if not self.armed:
-            commands = self.cascade.idle(s, 0.0)
+            commands = self._idle(s, 0.0)
         else:
             sp = self._mode_setpoint(s)
-            v_target = self.cascade.velocity_target(s, sp)
-            if self.landed and v_target[2] >= -cfg.takeoff_trigger_m_s:
-                commands = self.cascade.idle(s, cfg.idle_thrust_fraction)
+            if self.landed and self.cascade.velocity_target(s, sp)[2] >= -cfg.takeoff_trigger_m_s:
+                commands = self._idle(s, cfg.idle_thrust_fraction)
             else:
-                commands = self.cascade.update(s, sp, v_target)
+                commands = self.cascade.update(s, self._shape(s, sp), None, self.trajectory.acceleration)
         self.fdm.set_commands(commands)
-        s = self.state = self.fdm.step()
-        self._after_step(s)
+        truth = self.truth = self.fdm.step()
+        s = self.state = self.estimator.estimate(truth)
+        self._after_step(s, truth)
         return s
 
-    def _after_step(self, s: FdmState) -> None:
+    def _after_step(self, s: FdmState, truth: FdmState) -> None:
         dt, cfg, p = self.fdm.dt_s, self.config, self.params
-        if s.on_ground and abs(s.v_down_m_s) < cfg.landed_max_speed_m_s:
+        # Ground contact is physics (skid load); the estimate's vertical speed is not needed for it.
+        if truth.on_ground and abs(truth.v_down_m_s) < cfg.landed_max_speed_m_s:
             self._landed_timer_s += dt
         else:
             self._landed_timer_s = 0.0

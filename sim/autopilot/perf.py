@@ -23,7 +23,15 @@ def measure_realtime_factor(
     cfg = config or AutopilotConfig(airframe=airframe)
     fdm = JsbsimQuad(cfg.airframe, cfg.fdm)
     home = GeoPoint(cfg.fdm.origin_lat_deg, cfg.fdm.origin_lon_deg, cfg.fdm.origin_alt_m)
-    core = FlightCore(fdm, ParamStore(cfg.params), cfg.controller, home, cfg.crash_text_prefix)
+    core = FlightCore(
+        fdm,
+        ParamStore(cfg.params),
+        cfg.controller,
+        home,
+        cfg.crash_text_prefix,
+        estimator=cfg.estimator,
+        wind=cfg.wind,
+    )
     core.arm()
     core.takeoff(10.0)
     steps = round(sim_seconds / fdm.dt_s)

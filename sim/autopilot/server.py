@@ -106,7 +106,15 @@ class SitlAutopilot:
         self.home = GeoPoint(f.origin_lat_deg, f.origin_lon_deg, f.origin_alt_m)
         fdm = JsbsimQuad(config.airframe, f, obstacle_check=obstacle_check)
         self.params = ParamStore(config.params)
-        self.core = FlightCore(fdm, self.params, config.controller, self.home, config.crash_text_prefix)
+        self.core = FlightCore(
+            fdm,
+            self.params,
+            config.controller,
+            self.home,
+            config.crash_text_prefix,
+            estimator=config.estimator,
+            wind=config.wind,
+        )
         self.tlog = TlogWriter(config.tlog) if config.tlog is not None else None
         self.links = [
             UdpLink(

@@ -14,6 +14,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
+from typing import NamedTuple
 
 import jsbsim
 
@@ -30,9 +31,12 @@ ObstacleCheck = Callable[[float, float, float], bool]
 """``obstacle_check(north_m, east_m, down_m) -> True`` when the vehicle at that point hits scene geometry."""
 
 
-@dataclass(frozen=True, slots=True)
-class FdmState:
-    """Vehicle state in SI units; position in local NED at the settled spawn point (the home)."""
+class FdmState(NamedTuple):
+    """Vehicle state in SI units; position in local NED at the settled spawn point (the home).
+
+    A named tuple, not a frozen dataclass: one is built every physics step (twice with the estimator),
+    and a frozen dataclass takes ~4 us to build against ~0.5 us.
+    """
 
     time_s: float
     north_m: float
@@ -149,6 +153,7 @@ class JsbsimQuad:
         self._fdm = self._load()
         self._gear = self._fdm.get_ground_reactions()
         self._skids, self._structure = self._contact_units()
+        self._wow_properties = [f"gear/unit[{i}]/WOW" for i in self._skids]
         self._commands = self.airframe.rotor_command_properties
         self.rotor_map = self._calibrate()
         self.crash: CrashReport | None = None
@@ -292,6 +297,13 @@ class JsbsimQuad:
         for prop, value in zip(self._commands, commands, strict=True):
             fdm[prop] = min(max(value, 0.0), 1.0)
 
+    def set_wind_ned(self, north_m_s: float, east_m_s: float, down_m_s: float) -> None:
+        """The air's velocity (NED, where it blows to); the model's aerodynamics act on the airspeed."""
+        fdm = self._fdm
+        fdm["atmosphere/wind-north-fps"] = north_m_s / FT_TO_M
+        fdm["atmosphere/wind-east-fps"] = east_m_s / FT_TO_M
+        fdm["atmosphere/wind-down-fps"] = down_m_s / FT_TO_M
+
     def step(self) -> FdmState:
         """Advance one physics step; returns the new state (and records a crash if one happened)."""
         self._fdm.run()
@@ -305,7 +317,7 @@ class JsbsimQuad:
     def state(self) -> FdmState:
         fdm = self._fdm
         n0, e0, h0 = self._datum
-        on_ground = any(fdm[f"gear/unit[{i}]/WOW"] > 0.5 for i in self._skids)
+        on_ground = any(fdm[prop] > 0.5 for prop in self._wow_properties)
         return FdmState(
             time_s=fdm.get_sim_time(),
             north_m=(fdm["position/from-start-neu-n-ft"] - n0) * FT_TO_M,

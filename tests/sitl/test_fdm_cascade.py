@@ -1,4 +1,7 @@
-"""The JSBSim adapter and the cascade without MAVLink: take-off, hover, position steps, crashes."""
+"""The JSBSim adapter and the cascade without MAVLink: take-off, hover, position steps, crashes.
+
+These fly the perfect servo (``estimator.enabled: false``): they test the controller and the physics,
+to the centimetre; ``test_estimator_noise.py`` flies the estimate."""
 
 from __future__ import annotations
 
@@ -7,7 +10,7 @@ import math
 import pytest
 
 from companion.geometry import GeoPoint
-from sim.autopilot.config import AutopilotConfig
+from sim.autopilot.config import AutopilotConfig, EstimatorConfig
 from sim.autopilot.control import Setpoint
 from sim.autopilot.flight import FlightCore, FlightMode
 from sim.autopilot.params import ParamStore
@@ -20,7 +23,9 @@ def make_core(airframe: str = "aerobelief_quad", obstacle_check: ObstacleCheck |
     cfg = AutopilotConfig(airframe=airframe)
     home = GeoPoint(cfg.fdm.origin_lat_deg, cfg.fdm.origin_lon_deg, cfg.fdm.origin_alt_m)
     fdm = JsbsimQuad(airframe, cfg.fdm, obstacle_check=obstacle_check)
-    return FlightCore(fdm, ParamStore(cfg.params), cfg.controller, home)
+    return FlightCore(
+        fdm, ParamStore(cfg.params), cfg.controller, home, estimator=EstimatorConfig(enabled=False)
+    )
 
 
 def run(core: FlightCore, seconds: float) -> list[FdmState]:
