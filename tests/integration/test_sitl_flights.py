@@ -243,7 +243,11 @@ def test_an_action_that_would_leave_the_fence_is_refused(tmp_path: Path) -> None
     assert refused and any("fence" in d["reason"] for d in refused), [d["reason"] for d in decisions]
     assert summary["fence_breaches"] == 0 and summary["autopilot_geofence_reports"] == []
     fence = next(e for e in jsonl(tmp_path / "events.jsonl") if e["kind"] == "geofence_uploaded")
-    assert max(abs(c) for v in fence["vertices_ne"] for c in v) == pytest.approx(half_m, abs=0.01)
+    # The box is centred on the start pose by the estimate, which a noisy estimator puts off home.
+    north, east = zip(*fence["vertices_ne"], strict=True)
+    assert (max(north) - min(north)) / 2 == pytest.approx(half_m, abs=0.01)
+    assert (max(east) - min(east)) / 2 == pytest.approx(half_m, abs=0.01)
+    assert max(abs(c) for v in fence["vertices_ne"] for c in v) < half_m + 1.5
     start = decisions[0]["pose"]
     for d in decisions:
         p = d.get("achieved", d["pose"])
