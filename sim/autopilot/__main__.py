@@ -122,7 +122,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[AutopilotConfig, SceneCol
             "params": params,
             "estimator": {
                 **d.estimator.model_dump(),
-                "enabled": not a.perfect_estimate,
+                "enabled": d.estimator.enabled and not a.perfect_estimate,
                 "seed": a.estimator_seed,
             },
             "wind": {
