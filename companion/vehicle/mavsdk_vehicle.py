@@ -38,7 +38,7 @@ from mavsdk import LogLevel, log_subscribe
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk, MavsdkError
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.geofence import FenceType, GeofenceAsync, GeofenceData, Point, Polygon
-from mavsdk.asyncio.plugins.offboard import OffboardAsync, VelocityNedYaw
+from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw, VelocityNedYaw
 from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.server_utility import ServerUtilityAsync, StatusTextType
 from mavsdk.asyncio.plugins.telemetry import FlightMode, LandedState, TelemetryAsync
@@ -569,6 +569,14 @@ class MavsdkVehicle:
         setpoint = VelocityNedYaw(v_north, v_east, v_down, yaw_deg)
         await self._call("velocity setpoint", lambda: offboard.set_velocity_ned(setpoint))
 
+    async def _hold_position(self, pose: Pose) -> None:
+        """Between actions, hold ``pose`` with one offboard position setpoint: on a zero velocity setpoint
+        PX4 drifts with its velocity estimate's bias (1.9 m in 15 s, measured), and a slow decision or a
+        stalled planner must leave the vehicle where it is."""
+        _, _, offboard, _, _ = self._need()
+        setpoint = PositionNedYaw(pose.north_m, pose.east_m, pose.down_m, pose.yaw_deg)
+        await self._call("position setpoint", lambda: offboard.set_position_ned(setpoint))
+
     async def start_offboard(self) -> None:
         """Initial setpoint (stay, keep heading), then offboard; on failure disarm on the ground or hold in
         the air, and raise. Clears a previous failsafe or watchdog trip."""
@@ -684,7 +692,7 @@ class MavsdkVehicle:
                 settled = settled + 1 if arrived else 0
                 late = elapsed_s > duration_s + cfg.settle_timeout_s
                 if settled >= cfg.arrival_updates or late:
-                    await self._send_velocity(0.0, 0.0, 0.0, target.yaw_deg)
+                    await self._hold_position(here)
                     if settled >= cfg.arrival_updates:
                         return True, ""
                     return True, (

@@ -19,8 +19,9 @@ from .helpers import RawGcs, Sitl
 
 pytestmark = pytest.mark.sitl
 
-MAX_POSITION_ERROR_M = 0.5
-MAX_YAW_ERROR_DEG = 3.0
+MAX_POSITION_ERROR_M = MavsdkVehicleConfig().arrival_tolerance_m
+"""An action is done within the vehicle's arrival tolerance (1.0 m: PX4's own hold wanders that far)."""
+MAX_YAW_ERROR_DEG = MavsdkVehicleConfig().arrival_yaw_tolerance_deg
 
 
 def position_error_m(r: ActionResult) -> float:
@@ -35,7 +36,7 @@ def yaw_error_deg(r: ActionResult) -> float:
 def test_fly_every_action_then_land(
     start_sitl: Callable[..., Sitl], vehicle_config: MavsdkVehicleConfig
 ) -> None:
-    """Connect, arm, take off, offboard, every discrete action within 0.5 m / 3 deg, watchdog hold, land."""
+    """Connect, arm, take off, offboard, every action within the arrival tolerances, watchdog hold, land."""
     sitl = start_sitl(speed=3.0)
     config = vehicle_config.model_copy(update={"watchdog_timeout_s": 1.5})
     steps = ActionSteps()
