@@ -41,10 +41,9 @@ def find_px4_sih(start: Path | None = None) -> Path | None:
     if env:
         return Path(env) if (Path(env) / "px4-sih").is_file() else None
     here = (start or Path(__file__)).resolve()
-    for parent in [here, *here.parents]:
-        for candidate in (parent / "shared" / "px4-sih", parent.parent / "shared" / "px4-sih"):
-            if (candidate / "px4-sih").is_file():
-                return candidate
+    for parent in here.parents:
+        if (parent / "shared" / "px4-sih" / "px4-sih").is_file():
+            return parent / "shared" / "px4-sih"
     return None
 
 
@@ -112,8 +111,9 @@ class Px4Sih:
             args += ["--home", ",".join(f"{x:.7f}" for x in self.home)]
         for name, value in self.params.items():
             args += ["--param", f"{name}={value}"]
-        if self.workdir is not None:
-            args += ["--workdir", str(self.workdir)]
+        if self.workdir is None:  # the script makes one too, but then only its output would name it
+            self.workdir = Path(tempfile.mkdtemp(prefix=f"px4-sih-{self.instance}."))
+        args += ["--workdir", str(self.workdir)]
         try:
             done = subprocess.run(args, capture_output=True, text=True, timeout=30, check=False)
         except (OSError, subprocess.TimeoutExpired) as err:
@@ -122,10 +122,6 @@ class Px4Sih:
         if done.returncode != 0 or not lines or not lines[-1].strip().isdigit():
             raise Px4SihError(f"{script} failed (exit {done.returncode}): {done.stderr.strip()[-800:]}")
         self.pid = int(lines[-1])
-        if self.workdir is None:
-            for word in (w.rstrip(";") for w in lines[0].split()):
-                if word.startswith("/") and Path(word).is_dir():
-                    self.workdir = Path(word)
         if ready_wait_s > 0:
             time.sleep(ready_wait_s)
         if not self.running:

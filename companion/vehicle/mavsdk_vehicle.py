@@ -1,7 +1,9 @@
 """The MAVSDK vehicle: the companion's link to a PX4 autopilot (hardware, PX4 SITL, or the project's SITL).
 
-Discrete actions become offboard velocity + yaw setpoints (``set_velocity_ned`` with ``VelocityNedYaw``),
-closed on telemetry from the remaining displacement until the commanded pose is reached. Around that:
+Each discrete action is one time-optimal profile within the autopilot's own limits
+(``companion/vehicle/trajectory.py``), flown as offboard velocity + yaw setpoints (``set_velocity_ned``
+with ``VelocityNedYaw``) closed on the position estimate until the arrival test passes, or ends
+``inexact`` with the pose it reached; between actions one position setpoint holds the pose. Around that:
 the guarded offboard entry of MAVSDK-Python's ``examples/offboard_velocity_body.py`` (on failure disarm
 or hold, and abort), flight-mode watching that notices autopilot failsafes, crash reports from STATUSTEXT,
 and the app's own setpoint staleness watchdog (MAVSDK re-sends the last setpoint every 50 ms, so the
@@ -48,7 +50,7 @@ from companion.configbase import StrictModel
 from companion.geometry import GeoPoint, local_ne_to_global
 from companion.types import Action, ActionSteps, Pose, commanded_pose, wrap_deg
 from companion.vehicle.base import INEXACT, ActionResult, VehicleState
-from companion.vehicle.trajectory import PX4_LIMIT_DEFAULTS, AutopilotLimits, MotionProfile
+from companion.vehicle.trajectory import PX4_LIMIT_DEFAULTS, AutopilotLimits
 
 # --------------------------------------------------------------------------------------------------
 # The vehicle
@@ -170,6 +172,38 @@ class _Telemetry:
     flight_mode: FlightMode = FlightMode.UNKNOWN
     health_ok: bool = False
     home: GeoPoint | None = None
+
+
+class _Arrival:
+    """The arrival test of one action: within the tolerances of its commanded pose and still (by how far
+    the position estimate moved over ``arrival_window_s``) for ``arrival_updates`` updates in a row."""
+
+    def __init__(self, config: MavsdkVehicleConfig) -> None:
+        self.config = config
+        self.track: deque[tuple[float, Pose]] = deque()
+        self.settled = 0
+        self.speed_m_s = math.inf
+
+    def observe(self, now_s: float, here: Pose) -> None:
+        """One telemetry update: keep the window's poses and the speed across it."""
+        window_s = self.config.arrival_window_s
+        self.track.append((now_s, here))
+        while len(self.track) > 2 and self.track[1][0] <= now_s - window_s:
+            self.track.popleft()
+        then_s, then = self.track[0]
+        span_s = now_s - then_s
+        self.speed_m_s = (
+            here.distance_to(then.north_m, then.east_m, then.down_m) / span_s
+            if span_s >= 0.5 * window_s
+            else math.inf
+        )
+
+    def test(self, error_m: float, yaw_error_deg: float) -> bool:
+        """Whether the action has arrived, given the latest update's errors."""
+        cfg = self.config
+        close = error_m <= cfg.arrival_tolerance_m and yaw_error_deg <= cfg.arrival_yaw_tolerance_deg
+        self.settled = self.settled + 1 if close and self.speed_m_s <= cfg.arrival_speed_m_s else 0
+        return self.settled >= cfg.arrival_updates
 
 
 class MavsdkVehicle:
@@ -654,15 +688,12 @@ class MavsdkVehicle:
         delta = (target.north_m - start.north_m, target.east_m - start.east_m, target.down_m - start.down_m)
         length = math.sqrt(sum(x * x for x in delta))
         unit = tuple(x / length for x in delta) if length > 1e-6 else (0.0, 0.0, 0.0)
-        _, line_limits = limits.for_motion(math.hypot(delta[0], delta[1]), delta[2], 0.0)
-        path = MotionProfile.plan(length, line_limits)
-        turn = MotionProfile.plan(wrap_deg(target.yaw_deg - start.yaw_deg), limits.yaw)
+        path, turn = limits.plan(*delta, wrap_deg(target.yaw_deg - start.yaw_deg))
         duration_s = max(path.duration_s, turn.duration_s)
         k = cfg.position_gain_1_s
         start_ned = (start.north_m, start.east_m, start.down_m)
         t0 = self._autopilot_time_s()
-        settled = 0
-        track: deque[tuple[float, float, float, float]] = deque()
+        arrival = _Arrival(cfg)
         while True:
             if self.crashed.is_set():
                 return False, f"crash: {self.crash_text}"
@@ -671,33 +702,18 @@ class MavsdkVehicle:
             now_s = self._autopilot_time_s()
             elapsed_s = now_s - t0
             here = self.pose()
-            error_m = here.distance_to(target.north_m, target.east_m, target.down_m)
-            yaw_error_deg = abs(wrap_deg(target.yaw_deg - here.yaw_deg))
-            track.append((now_s, here.north_m, here.east_m, here.down_m))
-            while len(track) > 2 and track[1][0] <= now_s - cfg.arrival_window_s:
-                track.popleft()
+            arrival.observe(now_s, here)
             if elapsed_s >= duration_s:
-                then = track[0]
-                span_s = now_s - then[0]
-                speed = (
-                    here.distance_to(then[1], then[2], then[3]) / span_s
-                    if span_s >= 0.5 * cfg.arrival_window_s
-                    else math.inf
-                )
-                arrived = (
-                    error_m <= cfg.arrival_tolerance_m
-                    and speed <= cfg.arrival_speed_m_s
-                    and yaw_error_deg <= cfg.arrival_yaw_tolerance_deg
-                )
-                settled = settled + 1 if arrived else 0
-                late = elapsed_s > duration_s + cfg.settle_timeout_s
-                if settled >= cfg.arrival_updates or late:
+                error_m = here.distance_to(target.north_m, target.east_m, target.down_m)
+                yaw_error_deg = abs(wrap_deg(target.yaw_deg - here.yaw_deg))
+                arrived = arrival.test(error_m, yaw_error_deg)
+                if arrived or elapsed_s > duration_s + cfg.settle_timeout_s:
                     await self._hold_position(here)
-                    if settled >= cfg.arrival_updates:
+                    if arrived:
                         return True, ""
                     return True, (
                         f"{INEXACT}: {error_m:.2f} m, {yaw_error_deg:.1f} deg from the commanded pose and "
-                        f"{speed:.2f} m/s after {elapsed_s:.1f} s (least time {duration_s:.1f} s)"
+                        f"{arrival.speed_m_s:.2f} m/s after {elapsed_s:.1f} s (profile {duration_s:.1f} s)"
                     )
             along_m, _ = path.at(elapsed_s)
             _, feed_m_s = path.at(elapsed_s + cfg.velocity_lead_s)
@@ -714,6 +730,15 @@ class MavsdkVehicle:
             await self._send_velocity(v[0], v[1], v[2], yaw_sp)
             if not await self._next_position():
                 return False, f"no telemetry for {cfg.telemetry_timeout_s:.1f} s"
+
+    async def _fly_watched(self, target: Pose) -> tuple[bool, str]:
+        """``_fly_to`` with the staleness watchdog told that a setpoint loop is running."""
+        self._executing = True
+        try:
+            return await self._fly_to(target)
+        finally:
+            self._executing = False
+            self.note_decision()
 
     async def execute(self, action: Action) -> ActionResult:
         """Fly one discrete action and report commanded against achieved.
@@ -744,30 +769,21 @@ class MavsdkVehicle:
         if action is Action.STOP:
             await self._send_velocity(0.0, 0.0, 0.0, start.yaw_deg)
             return result(True, "")
-        self._executing = True
-        try:
-            completed, note = await self._fly_to(target)
-        finally:
-            self._executing = False
-            self.note_decision()
-        return result(completed, note)
+        return result(*await self._fly_watched(target))
 
     async def turn_to(self, yaw_deg: float) -> Pose:
-        """Turn on the spot to heading ``yaw_deg`` (offboard, entered if needed); the pose reached, or
-        VehicleError when the turn does not complete (crash, failsafe, timeout)."""
+        """Turn on the spot to heading ``yaw_deg`` (offboard, entered if needed); the pose reached (a turn
+        that misses by a few degrees is logged, not an error), or VehicleError on a crash or failsafe."""
         self._need_monitor()
         self.note_decision()
         if not self._expect_offboard:
             await self.start_offboard()
         here = self.pose()
-        self._executing = True
-        try:
-            completed, note = await self._fly_to(
-                Pose(here.north_m, here.east_m, here.down_m, wrap_deg(yaw_deg))
-            )
-        finally:
-            self._executing = False
-            self.note_decision()
+        completed, note = await self._fly_watched(
+            Pose(here.north_m, here.east_m, here.down_m, wrap_deg(yaw_deg))
+        )
         if not completed:
             raise VehicleError(f"turn to {yaw_deg:.1f} deg: {note}")
+        if note:
+            log.warning("turn to %.1f deg: %s", yaw_deg, note)
         return self.pose()

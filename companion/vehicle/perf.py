@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from companion.types import Action, ActionSteps, wrap_deg
+from companion.types import Action, ActionSteps, Pose, commanded_pose, wrap_deg
 from companion.vehicle.base import ActionResult
 from companion.vehicle.mavsdk_vehicle import MavsdkVehicle, MavsdkVehicleConfig
 
@@ -47,10 +47,9 @@ def action_errors(result: ActionResult) -> tuple[float, float]:
 def least_time_s(vehicle: MavsdkVehicle, action: Action, steps: ActionSteps) -> float:
     """The least time the autopilot's own limits allow for ``action`` (rest to rest)."""
     assert vehicle.limits is not None
-    horizontal = steps.horizontal_m if action in (Action.FORWARD, Action.LEFT, Action.RIGHT) else 0.0
-    down = {Action.ASCEND: -steps.vertical_m, Action.DESCEND: steps.vertical_m}.get(action, 0.0)
-    yaw = steps.yaw_deg if action in (Action.ROTATE_LEFT, Action.ROTATE_RIGHT) else 0.0
-    return vehicle.limits.least_time_s(horizontal, down, yaw)
+    origin = Pose(0.0, 0.0, 0.0, 0.0)
+    c = commanded_pose(origin, action, steps)
+    return vehicle.limits.least_time_s(c.north_m, c.east_m, c.down_m, c.yaw_deg)
 
 
 def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, float | int]]:

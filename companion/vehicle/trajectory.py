@@ -41,18 +41,6 @@ class MotionProfile:
     def duration_s(self) -> float:
         return sum(d for d, _ in self.segments)
 
-    @property
-    def peak_speed(self) -> float:
-        return max((abs(v) for v in self._speeds_at_segment_ends()), default=0.0)
-
-    def _speeds_at_segment_ends(self) -> list[float]:
-        out, v, a = [], 0.0, 0.0
-        for d, j in self.segments:
-            v += a * d + 0.5 * j * d * d
-            a += j * d
-            out.append(v)
-        return out
-
     @classmethod
     def plan(cls, distance: float, limits: MotionLimits) -> MotionProfile:
         """The time-optimal rest-to-rest profile over ``distance`` within ``limits``."""
@@ -161,16 +149,21 @@ class AutopilotLimits:
             s(self.horizontal, max_horizontal_speed), s(self.up), s(self.down), s(self.yaw), self.source
         )
 
-    def for_motion(self, horizontal_m: float, down_m: float, yaw_deg: float) -> tuple[str, MotionLimits]:
-        """The axis that a single-axis motion moves along and its limits (a move, a climb or a turn)."""
-        if abs(yaw_deg) > 0 and horizontal_m == 0 and down_m == 0:
-            return "yaw", self.yaw
+    def line(self, horizontal_m: float, down_m: float) -> MotionLimits:
+        """The limits of a straight motion: the vertical ones when it is mostly vertical."""
         if abs(down_m) > horizontal_m:
-            return ("down", self.down) if down_m > 0 else ("up", self.up)
-        return "horizontal", self.horizontal
+            return self.down if down_m > 0 else self.up
+        return self.horizontal
 
-    def least_time_s(self, horizontal_m: float, down_m: float, yaw_deg: float) -> float:
+    def plan(
+        self, north_m: float, east_m: float, down_m: float, yaw_deg: float
+    ) -> tuple[MotionProfile, MotionProfile]:
+        """The profiles of one motion: along its straight line, and of its heading change."""
+        horizontal_m = math.hypot(north_m, east_m)
+        length_m = math.hypot(horizontal_m, down_m)
+        path = MotionProfile.plan(length_m, self.line(horizontal_m, down_m))
+        return path, MotionProfile.plan(yaw_deg, self.yaw)
+
+    def least_time_s(self, north_m: float, east_m: float, down_m: float, yaw_deg: float) -> float:
         """The least time these limits allow for the motion, rest to rest."""
-        _, limits = self.for_motion(horizontal_m, down_m, yaw_deg)
-        distance = max(horizontal_m, abs(down_m)) if horizontal_m or down_m else abs(yaw_deg)
-        return MotionProfile.plan(distance, limits).duration_s
+        return max(p.duration_s for p in self.plan(north_m, east_m, down_m, yaw_deg))

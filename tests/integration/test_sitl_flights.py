@@ -81,6 +81,11 @@ def tlog(path: Path, kinds: set[str]) -> list[Any]:
     return out
 
 
+def companion_status_texts(path: Path) -> list[str]:
+    """The STATUSTEXT the companion sent the autopilot (for the ground station), from the tlog."""
+    return [m.text for m in tlog(path, {"STATUSTEXT"}) if m.get_srcComponent() != 1]
+
+
 def assert_landed_in_tlog(path: Path) -> None:
     kinds = {"HEARTBEAT", "SET_POSITION_TARGET_LOCAL_NED", "EXTENDED_SYS_STATE", "STATUSTEXT"}
     messages = tlog(path, kinds)
@@ -155,6 +160,9 @@ def test_the_demo_mission_finds_its_target(tmp_path: Path) -> None:
     assert summary["episode_id"] == split_episode(DEMO_EPISODE_INDEX).episode_id
     assert summary["outcome"] == "success", out
     assert summary["landing"] == "landed" and summary["collisions"] == 0 and summary["fence_breaches"] == 0
+    texts = companion_status_texts(only_flight_dir(tmp_path) / "flight.tlog")
+    assert texts[0].startswith("AeroBelief: mission start, find ")
+    assert "AeroBelief: target verified, stop" in texts
 
 
 def test_sigint_lands_the_vehicle_and_leaves_complete_logs(tmp_path: Path) -> None:
@@ -191,6 +199,8 @@ def test_sigint_lands_the_vehicle_and_leaves_complete_logs(tmp_path: Path) -> No
     events = [e["kind"] for e in jsonl(flight / "events.jsonl")]
     assert events.index("abort_requested") < events.index("mission_end") < events.index("flight_end")
     assert_landed_in_tlog(flight / "flight.tlog")
+    texts = companion_status_texts(flight / "flight.tlog")
+    assert texts.index("AeroBelief: abort: signal SIGINT") < texts.index("AeroBelief: mission aborted")
     # ... and the autopilot process is gone (stopped by its PID).
     pid = int((flight / "autopilot.log").read_text().split("sitl[", 1)[1].split("]", 1)[0])
     with pytest.raises(ProcessLookupError):

@@ -2,13 +2,12 @@
 
 Each test gets a fresh PX4 on a free instance number (its ports 14540+i, 14580+i, 18570+i unused), stopped
 by PID. Every PX4 instance sends its ground-station stream to UDP 14550: ``GcsListener`` reads it as
-QGroundControl would (heartbeats with the flight mode, STATUSTEXT). Skipped, with the reason, when the
+QGroundControl would (the flight mode in its heartbeats). Skipped, with the reason, when the
 PX4 folder is absent.
 """
 
 from __future__ import annotations
 
-import contextlib
 import socket
 import threading
 import time
@@ -54,38 +53,28 @@ def px4_mode(custom_mode: int) -> str:
 
 @dataclass
 class GcsListener:
-    """What a ground station on UDP 14550 sees from the autopilot with ``sysid``."""
+    """The flight modes a ground station on UDP 14550 sees the autopilot with ``sysid`` in."""
 
     sysid: int
     modes: list[tuple[float, str]] = field(default_factory=list)
     """(monotonic time, flight mode) at every change of the autopilot's mode."""
-    status_texts: list[tuple[float, int, str]] = field(default_factory=list)
-    """(monotonic time, source component, text)."""
-    components: dict[int, int] = field(default_factory=dict)
-    """component id -> MAV_TYPE of every heartbeat seen from the system."""
     _stop: threading.Event = field(default_factory=threading.Event)
 
     def run(self) -> None:
         conn = mavutil.mavlink_connection(f"udpin:0.0.0.0:{GCS_PORT}", source_system=255)
         try:
             while not self._stop.is_set():
-                msg = conn.recv_match(type=["HEARTBEAT", "STATUSTEXT"], blocking=True, timeout=0.2)
-                if msg is None or msg.get_srcSystem() != self.sysid:
+                msg = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
+                if msg is None or msg.get_srcSystem() != self.sysid or msg.get_srcComponent() != 1:
                     continue
-                now, comp = time.monotonic(), msg.get_srcComponent()
-                if msg.get_type() == "STATUSTEXT":
-                    self.status_texts.append((now, comp, msg.text))
-                    continue
-                self.components[comp] = msg.type
-                if comp == 1:
-                    mode = px4_mode(msg.custom_mode)
-                    if not self.modes or self.modes[-1][1] != mode:
-                        self.modes.append((now, mode))
+                mode = px4_mode(msg.custom_mode)
+                if not self.modes or self.modes[-1][1] != mode:
+                    self.modes.append((time.monotonic(), mode))
         finally:
             conn.close()
 
-    def texts(self) -> list[str]:
-        return [t for _, _, t in self.status_texts]
+    def stop(self) -> None:
+        self._stop.set()
 
     def mode_after(self, t: float, timeout_s: float, wanted: set[str]) -> tuple[float, str] | None:
         """The first mode change into ``wanted`` after ``t`` (waiting up to ``timeout_s``)."""
@@ -133,6 +122,5 @@ def gcs() -> Iterator[Callable[[int], GcsListener]]:
 
     yield start
     for listener, thread in listeners:
-        listener._stop.set()
-        with contextlib.suppress(RuntimeError):
-            thread.join(timeout=2)
+        listener.stop()
+        thread.join(timeout=2)

@@ -105,15 +105,27 @@ def test_a_whole_mission_on_px4_ends_in_a_normal_outcome_and_lands(
     assert events[-1] == "flight_end" and "mission_end" in events and "error" not in events
 
 
-def test_a_killed_companion_hands_the_vehicle_to_px4s_offboard_loss_failsafe(
+def _searching(
     px4: Callable[..., Px4Sih], gcs: Callable[[int], GcsListener], tmp_path: Path
-) -> None:
+) -> tuple[Px4Sih, GcsListener, Path, subprocess.Popen[bytes]]:
+    """PX4 at speed 3, a ground station watching it, and ``aerobelief fly`` two decisions into a search."""
     sim = px4(speed=3.0)
     ground = gcs(sim.sysid)
     out = tmp_path / "runs"
     proc = _fly(sim, _mission(tmp_path, 40), out)
     try:
         _wait_for_decisions(out, proc, 2, 120.0)
+    except BaseException:
+        proc.kill()
+        raise
+    return sim, ground, out, proc
+
+
+def test_a_killed_companion_hands_the_vehicle_to_px4s_offboard_loss_failsafe(
+    px4: Callable[..., Px4Sih], gcs: Callable[[int], GcsListener], tmp_path: Path
+) -> None:
+    sim, ground, _, proc = _searching(px4, gcs, tmp_path)
+    try:
         assert ground.modes and ground.modes[-1][1] == "OFFBOARD", ground.modes
         killed = time.monotonic()
         proc.send_signal(signal.SIGKILL)
@@ -129,11 +141,7 @@ def test_a_killed_companion_hands_the_vehicle_to_px4s_offboard_loss_failsafe(
 def test_sigint_lands_the_vehicle_and_the_flight_log_is_complete(
     px4: Callable[..., Px4Sih], gcs: Callable[[int], GcsListener], tmp_path: Path
 ) -> None:
-    sim = px4(speed=3.0)
-    ground = gcs(sim.sysid)
-    out = tmp_path / "runs"
-    proc = _fly(sim, _mission(tmp_path, 40), out)
-    _wait_for_decisions(out, proc, 2, 120.0)
+    _, ground, out, proc = _searching(px4, gcs, tmp_path)
     sent = time.monotonic()
     proc.send_signal(signal.SIGINT)
     summary = _finish(proc, out)
