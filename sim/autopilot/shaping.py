@@ -98,7 +98,10 @@ class TrajectoryShaper:
             v[0], v[1], a[0], a[1] = s.v_north_m_s, s.v_east_m_s, 0.0, 0.0
         elif math.isfinite(sp.north_m) and math.isfinite(sp.east_m):
             if not math.isfinite(p[0]) or not math.isfinite(p[1]):
+                # A new kind of setpoint starts where the vehicle is, as PX4's does: the trajectory of
+                # a velocity setpoint before it would carry its stale velocity into the position hold.
                 p[0], p[1] = s.north_m, s.east_m
+                v[0], v[1], a[0], a[1] = s.v_north_m_s, s.v_east_m_s, 0.0, 0.0
             dn, de = sp.north_m - p[0], sp.east_m - p[1]
             if dn or de or v[0] or v[1] or a[0] or a[1]:  # else arrived: most steps of a hold
                 # Per-axis speed limits along the line to the target: the move stays straight at cruise.
@@ -109,6 +112,8 @@ class TrajectoryShaper:
                 self._to_position(1, sp.east_m, ve_max, ve_max, acc, acc, jerk)
             out.north_m, out.east_m, out.v_north_m_s, out.v_east_m_s = p[0], p[1], v[0], v[1]
         else:
+            if math.isfinite(p[0]):  # from a position setpoint: start from the vehicle, as above
+                v[0], v[1], a[0], a[1] = s.v_north_m_s, s.v_east_m_s, 0.0, 0.0
             p[0] = p[1] = NAN
             tn = sp.v_north_m_s if math.isfinite(sp.v_north_m_s) else 0.0
             te = sp.v_east_m_s if math.isfinite(sp.v_east_m_s) else 0.0
@@ -122,12 +127,14 @@ class TrajectoryShaper:
             p[2], v[2], a[2] = NAN, s.v_down_m_s, 0.0
         elif math.isfinite(sp.down_m):
             if not math.isfinite(p[2]):
-                p[2] = s.down_m
+                p[2], v[2], a[2] = s.down_m, s.v_down_m_s, 0.0
             # Down is positive: braking a climb accelerates downwards, braking a descent upwards.
             jerk = limits.vertical_jerk
             self._to_position(2, sp.down_m, down_max, up_max, limits.up_acc, limits.down_acc, jerk)
             out.down_m, out.v_down_m_s = p[2], v[2]
         else:
+            if math.isfinite(p[2]):
+                v[2], a[2] = s.v_down_m_s, 0.0
             p[2] = NAN
             target = min(max(sp.v_down_m_s if math.isfinite(sp.v_down_m_s) else 0.0, -up_max), down_max)
             self._to_velocity(2, target, limits.up_acc, limits.down_acc, limits.vertical_jerk)

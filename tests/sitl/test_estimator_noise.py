@@ -15,6 +15,7 @@ from sim.autopilot.control import Setpoint
 from sim.autopilot.estimator import EstimatorModel
 from sim.autopilot.flight import FlightCore
 from sim.autopilot.params import ParamStore
+from sim.autopilot.shaping import ShapeLimits, TrajectoryShaper
 from sim.autopilot.wind import WindModel
 from sim.fdm.jsbsim_fdm import FdmState
 
@@ -207,3 +208,20 @@ def test_flight_core_takes_its_estimator_and_wind_from_config() -> None:
     core: FlightCore = r.make_core(config)
     assert core.estimator.config.seed == 11 and core.wind.active
     assert core.state != core.truth
+
+
+def test_a_switch_between_velocity_and_position_setpoints_starts_from_the_vehicle() -> None:
+    """The shaped trajectory of a velocity setpoint must not carry its velocity into a position hold
+    (and back): that threw the vehicle 0.6 m the wrong way into a building in a SITL flight."""
+    shaper = TrajectoryShaper(0.004)
+    limits = ShapeLimits(3.0, 8.0, math.inf, math.inf, math.inf)
+    speeds = (12.0, 3.0, 1.5)
+    for _ in range(500):  # 2 s of 2.5 m/s north
+        shaper.update(_truth(0.0), Setpoint(v_north_m_s=2.5, v_east_m_s=0.0), limits, speeds)
+    assert shaper.velocity[0] == pytest.approx(2.5)
+    at_rest = _truth(10.0)  # the vehicle itself has stopped
+    hold = shaper.update(at_rest, Setpoint(north_m=10.0, east_m=0.0, down_m=-5.0), limits, speeds)
+    assert hold.v_north_m_s == pytest.approx(0.0, abs=0.05) and hold.north_m == pytest.approx(10.0, abs=0.01)
+    shaper.velocity[0] = 1.0  # whatever the hold's trajectory did, a velocity setpoint starts afresh
+    east = shaper.update(at_rest, Setpoint(v_north_m_s=0.0, v_east_m_s=2.0), limits, speeds)
+    assert east.v_north_m_s == pytest.approx(0.0, abs=0.05)
