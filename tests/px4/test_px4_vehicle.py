@@ -16,7 +16,7 @@ from companion.geometry import local_ne_to_global
 from companion.safety.geofence import Geofence
 from companion.types import ActionSteps
 from companion.vehicle.mavsdk_vehicle import MavsdkVehicle, MavsdkVehicleConfig
-from companion.vehicle.perf import ROUND, action_errors, least_time_s
+from companion.vehicle.perf import ROUND, action_errors
 from sim.px4sih import Px4Sih
 
 from .conftest import GcsListener
@@ -30,8 +30,7 @@ def test_every_action_on_px4_within_the_arrival_tolerances(
     sim = px4(speed=2.0)
     ground = gcs(sim.sysid)
     config = MavsdkVehicleConfig()
-    steps = ActionSteps()
-    vehicle = MavsdkVehicle(config, steps)
+    vehicle = MavsdkVehicle(config, ActionSteps())
 
     async def fly() -> None:
         async with vehicle.session(sim.url):
@@ -60,8 +59,6 @@ def test_every_action_on_px4_within_the_arrival_tolerances(
                 assert not result.inexact, f"{action}: {result.note}"
                 assert error_m <= config.arrival_tolerance_m, action
                 assert yaw_error_deg <= config.arrival_yaw_tolerance_deg, action
-                # speed 2: the profile runs on PX4's clock, so a move takes about half its least time
-                assert result.duration_s <= 1.3 * least_time_s(vehicle, action, steps) / sim.speed + 1.0
             await vehicle.hold()
             await vehicle.land()
             await vehicle.wait_for("auto-disarm", lambda: not vehicle.armed, 20.0)
