@@ -250,6 +250,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         executor_factory=executor_factory,
         progress=not args.quiet,
         on_start=started,
+        realism=args.realism,
     )
     unfinished: list[tuple[str, dict[str, Any]]] = []
     for name, s in result.summaries.items():
@@ -569,11 +570,19 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="keep the finished records in OUT (same episodes, observer and mission) and run the rest",
     )
-    bench.add_argument("--observer", default="vlm-default", help="simulated observer profile")
+    bench.add_argument("--observer", default="vlm-realistic", help="simulated observer profile")
     bench.add_argument("--mission", help="mission YAML or packaged name (demo, bench) for method parameters")
     bench.add_argument("--executor", choices=["process", "ray"], default="process")
     bench.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
     bench.add_argument("--quiet", action="store_true", help="no progress bar")
+    bench.add_argument(
+        "--realism",
+        choices=["exact", "stereo", "monocular"],
+        default="exact",
+        help="what the agent's sensors get wrong (sim.bench.sensor_realism): exact (default: rendered "
+        "depth, true height and pose), stereo (stereo depth camera: error growing with range, holes, "
+        "40 m limit; noisy height; VIO pose drift), monocular (model depth: ~10%% error, 60 m limit)",
+    )
     add_model_options(bench)
     bench.set_defaults(func=cmd_bench)
 

@@ -1,4 +1,4 @@
-# Benchmark preset: UAV-ON protocol, simulated observer with its fixed default error profile.
+# Benchmark preset: UAV-ON protocol, simulated observer with the realistic VLM error profile (vlm-realistic).
 name: bench
 method:
   variant: aerobelief
@@ -8,4 +8,4 @@ cameras:
   depth_size: [256, 256]
 perception:
   backend: sim
-  profile: vlm-default
+  profile: vlm-realistic

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 from pydantic import Field, model_validator
@@ -20,7 +21,19 @@ class FootprintConfig(StrictModel):
     depth_samples: int = Field(32, ge=2)
     """Depth pixels are sampled on about this many rows and columns per view (stride = width // this)."""
     horizontal_range_m: float = Field(30.0, gt=0)
-    """F^h reaches at most this far (horizontal distance from the camera)."""
+    """F^h reaches at most this far (horizontal distance from the camera) ..."""
+    resolvable_size_deg: float = Field(2.5, ge=0, lt=90)
+    """... and no farther than where the target (sqrt of its footprint across) spans this angle: ground
+    where the model could not have resolved the target is not searched (0: off). 2.5 deg is about one
+    14 px vision patch of a 512 px, 90 deg view, the least a Qwen2.5-VL-class model resolves."""
+
+    def for_target(self, footprint_m2: float) -> FootprintConfig:
+        """This configuration with F^h's reach bounded by where a target of this footprint is resolvable."""
+        if self.resolvable_size_deg <= 0.0:
+            return self
+        reach_m = math.sqrt(footprint_m2) / math.tan(math.radians(self.resolvable_size_deg))
+        return self.model_copy(update={"horizontal_range_m": min(self.horizontal_range_m, reach_m)})
+
     ground_percentile: float = Field(90.0, ge=0, le=100)
     """Ground level = this percentile of the depth (down_m) of the downward view's surface points."""
     ground_tolerance_m: float = Field(1.0, ge=0)

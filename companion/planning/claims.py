@@ -58,12 +58,37 @@ class ClaimDirection:
     below_deg: float
 
 
+@dataclass(frozen=True, slots=True)
+class CueShares:
+    """Shares of the cue's verification cues a claim met: the category-level ones (every instance of
+    the category meets them) and the instance attributes (what tells the target from its
+    category-mates); None where the cue has none of that kind."""
+
+    category: float | None
+    attributes: float | None
+
+    def describe(self, config: ExecutionConfig) -> str:
+        """The shares against their thresholds, as a stop reason shows them."""
+        parts = []
+        if self.category is not None:
+            parts.append(f"category {self.category:.0%} met (>= {config.stop_min_cue_share:.0%})")
+        if self.attributes is not None:
+            parts.append(f"attributes {self.attributes:.0%} met (>= {config.stop_min_attribute_share:.0%})")
+        return ", ".join(parts)
+
+
+def _share(met: list[bool]) -> float | None:
+    return sum(met) / len(met) if met else None
+
+
 class RecentClaim(NamedTuple):
-    """One remembered target claim: its step, depth-located world point, and whether it met the cue."""
+    """One remembered target claim: its step, depth-located world point, whether it met the cue, and
+    where the vehicle was (north_m, east_m, down_m) when it was made."""
 
     step: int
     point: WorldPoint
     met_cue: bool
+    vantage: WorldPoint
 
 
 class StopVerifier:
@@ -101,7 +126,12 @@ class StopVerifier:
                 measured = self._depth_range(obs, frame, ctx.pose)
                 if measured is not None:
                     self.recent.append(
-                        RecentClaim(ctx.step, measured[2], self._meets_cue(self._cue_share(obs)))
+                        RecentClaim(
+                            ctx.step,
+                            measured[2],
+                            self._meets_cue(self._cue_share(obs)),
+                            (ctx.pose.north_m, ctx.pose.east_m, ctx.pose.down_m),
+                        )
                     )
 
     def verify(self, ctx: PlannerContext, views: ViewSet) -> tuple[StopCheck, ClaimDirection | None]:
@@ -142,23 +172,44 @@ class StopVerifier:
         check = StopCheck(True, reason, None, "vlm", threshold_m=self.config.stop_threshold_m, view=obs.view)
         return check, _view_claim(obs, views.frames.get(obs.view), ctx.pose)
 
-    def _corroboration(self, point: WorldPoint) -> tuple[int, float]:
-        """Distinct recent steps whose claims near ``point`` met the cue, and the share of claims
-        near it that did (1.0 without a cue): a look-alike is claimed too, but rarely fully verified."""
+    def _corroboration(self, point: WorldPoint) -> tuple[int, float, float]:
+        """Distinct recent steps whose claims near ``point`` met the cue, the share of claims near it
+        that did (1.0 without a cue): a look-alike is claimed too, but rarely fully verified; and the
+        widest horizontal baseline (metres) between the places those verified claims were made from
+        (climbing or descending over an object keeps looking at the same side of it)."""
         r = self.config.stop_corroboration_radius_m
         near = [c for c in self.recent if math.dist(c.point, point) <= r]
-        verified = [c.step for c in near if c.met_cue]
-        return len(set(verified)), (len(verified) / len(near) if near else 0.0)
+        verified = [c for c in near if c.met_cue]
+        places = list(dict.fromkeys(c.vantage for c in verified))
+        baseline_m = max(
+            (math.dist(a[:2], b[:2]) for i, a in enumerate(places) for b in places[i + 1 :]), default=0.0
+        )
+        share = len(verified) / len(near) if near else 0.0
+        return len({c.step for c in verified}), share, baseline_m
 
-    def _meets_cue(self, share: float | None) -> bool:
-        """A claim's cue share counts as verified (None: there is no cue to check)."""
-        return share is None or share >= self.config.stop_min_cue_share
+    def _from_one_place(self, baseline_m: float) -> bool:
+        """Whether corroboration over several steps came from one place (a lone claim has no baseline)."""
+        config = self.config
+        return config.stop_corroboration_steps > 1 and baseline_m < config.stop_corroboration_baseline_m
 
-    def _cue_share(self, obs: ViewObservation) -> float | None:
+    def _meets_cue(self, shares: CueShares | None) -> bool:
+        """A claim counts as verified (None: there is no cue to check)."""
+        if shares is None:
+            return True
+        category_ok = shares.category is None or shares.category >= self.config.stop_min_cue_share
+        attribute_ok = shares.attributes is None or shares.attributes >= self.config.stop_min_attribute_share
+        return category_ok and attribute_ok
+
+    def _cue_share(self, obs: ViewObservation) -> CueShares | None:
         if self.cue is None or not self.cue.verification_cues:
             return None
         met = {c.lower() for c in obs.verification_cues_met}
-        return sum(c.lower() in met for c in self.cue.verification_cues) / len(self.cue.verification_cues)
+        attributes = {a.lower() for a in self.cue.discriminative_attributes}
+        cues = [c.lower() for c in self.cue.verification_cues]
+        return CueShares(
+            _share([c in met for c in cues if c not in attributes]),
+            _share([c in met for c in cues if c in attributes]),
+        )
 
     def _evidence_hotspots(self, ctx: PlannerContext) -> list[Hotspot]:
         return [h for h in ctx.hotspots if h.evidence > self.config.stop_hotspot_min_evidence]
@@ -198,14 +249,20 @@ class StopVerifier:
             f"= {estimate:.1f} m {'<=' if passed else '>'} {threshold:.1f} m"
         )
         share = self._cue_share(obs)
-        if passed and not self._meets_cue(share):
+        if passed and share is not None and not self._meets_cue(share):
             passed = False
-            reason += f"; core verification cues {share:.0%} met < {self.config.stop_min_cue_share:.0%}"
+            reason += f"; core verification cues: {share.describe(self.config)}"
         if passed and source != "hotspot":
-            seen, consistency = self._corroboration(point)
+            seen, consistency, baseline_m = self._corroboration(point)
             if seen < self.config.stop_corroboration_steps:
                 passed = False
                 reason += f"; corroborated by {seen} step(s) < {self.config.stop_corroboration_steps}"
+            elif self._from_one_place(baseline_m):
+                passed = False
+                reason += (
+                    f"; verified from places {baseline_m:.1f} m apart < "
+                    f"{self.config.stop_corroboration_baseline_m:.1f} m (one viewpoint repeats its mistakes)"
+                )
             elif consistency < self.config.stop_min_verified_share:
                 passed = False
                 reason += (

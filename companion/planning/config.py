@@ -151,6 +151,10 @@ class ExecutionConfig(StrictModel):
     cannot end the episode."""
     stop_corroboration_radius_m: float = Field(6.0, gt=0)
     """Claims this close (3-D, metres) to the stop claim's world point corroborate it."""
+    stop_corroboration_baseline_m: float = Field(4.0, ge=0)
+    """... seen from places at least this far apart horizontally: a model's mistake about an object
+    repeats from the same viewpoint (climbing, descending or turning in place keeps looking at the same
+    side), so looks from one place are one piece of evidence; 4 m is less than one 5 m forward step."""
     stop_corroboration_window_steps: int = Field(20, ge=1)
     """Only claims from the last this-many steps corroborate (old ones may be from elsewhere)."""
     stop_min_verified_share: float = Field(0.6, ge=0, le=1)
@@ -160,9 +164,18 @@ class ExecutionConfig(StrictModel):
     """A place holding at least this many recent claims (within stop_corroboration_radius_m, in the
     corroboration window) of which fewer than stop_min_verified_share met the cue, so that a stop
     there would be refused as a look-alike, is reported to the planner, which stops pursuing it."""
-    stop_min_cue_share: float = Field(1.0, ge=0, le=1)
-    """With a target cue, the stopping observation must meet at least this share of its core
-    verification cues (the shared target-verification criteria of `app:backbone`)."""
+    stop_min_cue_share: float = Field(0.6, ge=0, le=1)
+    """With a target cue, the stopping observation must meet at least this share of its category-level
+    core verification cues (the shared target-verification criteria of `app:backbone`). Every instance
+    of the category meets them, so they confirm the category only, and a model misjudges some of them:
+    a majority (2 of 3, 3 of 5) suffices ..."""
+    stop_min_attribute_share: float = Field(0.5, ge=0, le=1)
+    """... and this share of its instance attributes (``TargetCue.discriminative_attributes`` among the
+    verification cues), which alone tell the target from another instance of its category. Half, not
+    all: a cue written from a description now and then misreads an attribute, which the target then
+    never meets; a category-mate meeting none is still refused, and corroboration over places and
+    the look-alike statistics weigh the rest. These three values were chosen on dev episodes 0-59 under
+    the vlm-realistic observer (README, "Thresholds re-derived")."""
     approach_descend_elevation_deg: float = Field(60.0, gt=0, le=90)
     """A rejected stop whose claim lies at least this far below the horizon is approached by descending."""
 

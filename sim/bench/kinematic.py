@@ -38,11 +38,23 @@ class KinematicVehicle:
     async def state(self) -> VehicleState:
         return VehicleState(self._pose, self._t_us, self._agl(self._pose), collided=self._collided)
 
+    @property
+    def pose(self) -> Pose:
+        """The true pose (``state()`` reports it too; a wrapper such as
+        ``sim.bench.sensor_realism.DriftingVehicle`` may report an estimate instead)."""
+        return self._pose
+
     async def execute(self, action: Action) -> ActionResult:
+        return self.move_to(action, commanded_pose(self._pose, action, self.steps))
+
+    def move_to(self, action: Action, target: Pose) -> ActionResult:
+        """Fly ``action`` to ``target`` (the commanded pose, or one a realism wrapper perturbed),
+        stopping at the first collision of the straight motion."""
         start = self._pose
-        target = commanded_pose(start, action, self.steps)
         self._t_us += 1_000_000
-        if action.is_translation:
+        # A rotation moves only if a wrapper perturbed its target (drift while turning in place).
+        moved = (target.north_m, target.east_m, target.down_m) != (start.north_m, start.east_m, start.down_m)
+        if action.is_translation or moved:
             hit = self.collider.segment_hit(
                 (start.north_m, start.east_m, start.down_m),
                 (target.north_m, target.east_m, target.down_m),

@@ -39,6 +39,7 @@ from sim.bench.checks import agent_names, check_run, require_simulatable, simula
 from sim.bench.episodes import Episode
 from sim.bench.metrics import UNFINISHED, episode_metrics, summarize
 from sim.bench.protocol import UAV_ON, BenchmarkProtocol
+from sim.bench.sensor_realism import SensorRealism, preset
 from sim.world.scene import Scene
 
 RECORD_SCHEMA_VERSION = 2
@@ -194,10 +195,16 @@ def make_perception(mission: MissionConfig, observer: Callable[[], Any]) -> Any:
 
 
 def run_episode(
-    episode: Episode, agent_name: str, mission: MissionConfig, observer_profile: str
+    episode: Episode,
+    agent_name: str,
+    mission: MissionConfig,
+    observer_profile: str,
+    realism: str | SensorRealism = "exact",
 ) -> dict[str, Any]:
     """Run one episode to its end and return its record (metrics included)."""
-    return simulate_episode(episode, agent_name, mission, observer_profile).record
+    if preset(realism).is_exact:  # the call as it always was
+        return simulate_episode(episode, agent_name, mission, observer_profile).record
+    return simulate_episode(episode, agent_name, mission, observer_profile, realism=realism).record
 
 
 @dataclass(frozen=True, slots=True)
@@ -220,13 +227,17 @@ def simulate_episode(
     mission: MissionConfig,
     observer_profile: str,
     protocol: BenchmarkProtocol = UAV_ON,
+    realism: str | SensorRealism = "exact",
 ) -> SimulatedEpisode:
     """Run one episode; also hand back the agent (its final maps) and the scene, for plots.
 
     The episode runs and is scored under ``protocol``, not the mission: it stops at the protocol's
     action budget (the mission's when smaller), succeeds within the protocol's radius and inside its
     search box. An episode whose perception failed on most views (``ViewFailureCounter``, limits in
-    ``perception.vlm``) is ended early and recorded with termination ``error``."""
+    ``perception.vlm``) is ended early and recorded with termination ``error``.
+
+    ``realism`` (``sim.bench.sensor_realism``) degrades what the agent senses (depth, height, pose)
+    while the vehicle, the observer and the metrics stay true; ``exact`` builds none of it."""
     from sim.bench.kinematic import KinematicVehicle
     from sim.observer import SimulatedObserver, load_profile
     from sim.render import SimCameraRig
@@ -240,22 +251,37 @@ def simulate_episode(
     with_rgb = mission.perception.backend != "sim"
     renderer = _renderer(episode.scene_seed, episode.scene_kind, mission.cameras, with_rgb)
     steps = mission.actions.steps()
-    vehicle = KinematicVehicle(scene, episode.start_pose, steps)
+    sensors = preset(realism)
+    seed = episode_seed(episode.episode_id)
+    vehicle: Any = KinematicVehicle(scene, episode.start_pose, steps)
     # Frames are stamped with the vehicle's simulated clock: the observer's draws depend on it,
     # so a wall-clock stamp would make records differ from run to run.
     sim_rig = SimCameraRig(renderer, clock_us=lambda: vehicle.clock_us)
     rules = protocol.for_mission(mission)
     rig = MeasuringRig(sim_rig, episode.start_pose, rules.search_half_extent_m)
+    agent_rig: Any = rig
+    if not sensors.is_exact:
+        from sim.bench.sensor_realism import DriftingVehicle, RealismRig, realism_rngs
+
+        depth_rng, vehicle_rng = realism_rngs(seed)
+        vehicle = DriftingVehicle(vehicle, sensors, vehicle_rng)
+        # The metric-side rig renders and measures at the true pose; the agent gets degraded copies.
+        agent_rig = RealismRig(rig, vehicle, sensors, depth_rng)
     target = episode.target_spec()
     object_id = episode.target_object_id
     assert object_id is not None
-    seed = episode_seed(episode.episode_id)
     limits = mission.perception.vlm
+
+    def observer() -> Any:
+        sim_observer = SimulatedObserver(scene, object_id, target, load_profile(observer_profile), seed=seed)
+        if isinstance(agent_rig, MeasuringRig):
+            return sim_observer
+        from sim.bench.sensor_realism import TrueFrameObserver
+
+        return TrueFrameObserver(sim_observer, agent_rig)
+
     perception = ViewFailureCounter(
-        make_perception(
-            mission,
-            lambda: SimulatedObserver(scene, object_id, target, load_profile(observer_profile), seed=seed),
-        ),
+        make_perception(mission, observer),
         limits.max_failed_view_share,
         limits.failure_min_views,
     )
@@ -268,7 +294,7 @@ def simulate_episode(
         steps=steps,
         perception_timeout_s=mission.perception.timeout_s,
     )
-    supervisor = MissionSupervisor(vehicle, rig, perception, agent, target, settings, recorder)
+    supervisor = MissionSupervisor(vehicle, agent_rig, perception, agent, target, settings, recorder)
     # Past the limit the mission ends at its next step: flying on blind would only score the outage.
     perception.on_limit = supervisor.abort_requested.set
     outcome = asyncio.run(supervisor.run())
@@ -306,6 +332,10 @@ def simulate_episode(
     }
     if error is not None:
         record["error"] = error
+    if not sensors.is_exact:
+        # The trajectory above is the true one (the vehicle's achieved poses); this is how far the
+        # agent's estimate was off, and how much of its depth was unknown.
+        record["sensor_realism"] = {"preset": sensors.name, **vehicle.summary(), **agent_rig.summary()}
     record["metrics"] = episode_metrics(record, rules)
     return SimulatedEpisode(record, agent, scene, rig.tree)
 
@@ -317,7 +347,11 @@ def _cue_dict(cue: Any) -> dict[str, Any]:
 
 
 def error_record(
-    episode: Episode, agent_name: str, err: BaseException, observer: str | None = None
+    episode: Episode,
+    agent_name: str,
+    err: BaseException,
+    observer: str | None = None,
+    realism: str = "exact",
 ) -> dict[str, Any]:
     record: dict[str, Any] = {
         "schema_version": RECORD_SCHEMA_VERSION,
@@ -331,17 +365,24 @@ def error_record(
     }
     if observer is not None:
         record["observer"] = observer
+    if realism != "exact":  # for --resume, as the finished records carry it
+        record["sensor_realism"] = {"preset": realism}
     return record
 
 
 def _run_and_write(
-    episode: Episode, agent_name: str, mission: MissionConfig, observer: str, path: str
+    episode: Episode,
+    agent_name: str,
+    mission: MissionConfig,
+    observer: str,
+    path: str,
+    realism: str = "exact",
 ) -> dict[str, Any]:
     try:
-        record = run_episode(episode, agent_name, mission, observer)
+        record = run_episode(episode, agent_name, mission, observer, realism)
         text = to_json(record)  # a NaN in the record makes the episode an error, not a broken file
     except Exception as err:  # one broken episode is recorded, the run goes on
-        record = error_record(episode, agent_name, err, observer)
+        record = error_record(episode, agent_name, err, observer, realism)
         text = to_json(record)
     write_text_atomic(Path(path), text)
     return record
@@ -410,6 +451,7 @@ def plan_agent(
     mission: MissionConfig,
     observer: str,
     resume: bool,
+    realism: str = "exact",
 ) -> AgentPlan:
     """Check the agent's folder against this run; with ``resume`` keep its finished records.
 
@@ -441,7 +483,7 @@ def plan_agent(
             f"{changed[0]['episode_id']!r}): they come from another episode set; {how}"
         )
     if resume:
-        _check_resumable(folder, records, mission, observer)
+        _check_resumable(folder, records, mission, observer, realism)
         kept = {r["episode_id"] for r in records if _finished(r)}
     else:
         kept = set()
@@ -459,7 +501,11 @@ def _as_json(data: Any) -> Any:
 
 
 def _check_resumable(
-    folder: Path, records: Sequence[dict[str, Any]], mission: MissionConfig, observer: str
+    folder: Path,
+    records: Sequence[dict[str, Any]],
+    mission: MissionConfig,
+    observer: str,
+    realism: str = "exact",
 ) -> None:
     old = [r for r in records if r.get("schema_version") != RECORD_SCHEMA_VERSION]
     if old:
@@ -473,6 +519,12 @@ def _check_resumable(
         raise ConfigError(
             f"{folder}: its records were made with observer {others[0]!r}, this run asks for {observer!r} "
             f"(--observer); resume with --observer {others[0]}, or use another --out"
+        )
+    made = sorted({_realism_of(r) for r in records if _realism_of(r) != realism})
+    if made:
+        raise ConfigError(
+            f"{folder}: its records were made with sensor realism {made[0]!r}, this run asks for "
+            f"{realism!r} (--realism); resume with --realism {made[0]}, or use another --out"
         )
     fix = "resume with the first run's --mission and model options, or use another --out"
     mission_file = folder / "mission.json"
@@ -491,6 +543,12 @@ def _check_resumable(
             f"{folder}: {_n(len(stale), 'record')} made with other mission settings (e.g. "
             f"{stale[0]['episode_id']!r}, an interrupted run with another mission?); {fix}"
         )
+
+
+def _realism_of(record: dict[str, Any]) -> str:
+    """The sensor realism a record was made with (records of ``exact`` carry none)."""
+    made = record.get("sensor_realism")
+    return str(made.get("preset", "exact")) if isinstance(made, dict) else "exact"
 
 
 def _read_json(path: Path) -> Any:
@@ -544,17 +602,20 @@ def run_bench(
     executor_factory: Callable[[int], Executor] | None = None,
     progress: bool = True,
     on_start: Callable[[list[AgentPlan]], None] | None = None,
+    realism: str = "exact",
 ) -> BenchResult:
     """Run every agent on every episode (skipping finished records with ``resume``) and summarise.
 
     Every input is checked (``ConfigError``) before the first episode; errored episodes are recorded
     and counted in the summaries, for the caller to report. Ctrl-C cancels the episodes not started,
     lets the running ones write their records, and reaches the caller as KeyboardInterrupt.
-    ``on_start`` sees the plans once every check has passed, before the first episode."""
+    ``on_start`` sees the plans once every check has passed, before the first episode. ``realism``
+    names a ``sim.bench.sensor_realism`` preset (``exact``: the sensors as rendered)."""
+    preset(realism)  # an unknown name is a ConfigError before anything runs
     check_run(agents, mission, observer, out_dir)
     require_simulatable(episodes)
     # Every agent's folder is checked before any of them runs.
-    plans = [plan_agent(out_dir, a, episodes, mission, observer, resume) for a in agents]
+    plans = [plan_agent(out_dir, a, episodes, mission, observer, resume, realism) for a in agents]
     if on_start is not None:
         on_start(plans)
     deviations = UAV_ON.check_mission(mission)
@@ -566,7 +627,11 @@ def run_bench(
         write_json_atomic(out_dir / agent / "mission.json", mission.model_dump(mode="json"))
         t0 = time.monotonic()
         bar = Progress(agent, len(todo)) if progress and todo else None
-        args = [(e, agent, mission, observer, str(episode_path(out_dir, agent, e.episode_id))) for e in todo]
+        args: list[tuple[Any, ...]] = [
+            (e, agent, mission, observer, str(episode_path(out_dir, agent, e.episode_id))) for e in todo
+        ]
+        if realism != "exact":
+            args = [(*a, realism) for a in args]
         if workers <= 1 and executor_factory is None:
             for a in args:
                 rec = _run_and_write(*a)
@@ -581,6 +646,8 @@ def run_bench(
         summary["episodes_run"] = len(todo)
         summary["protocol"] = UAV_ON.for_mission(mission).as_dict()
         summary["protocol_deviations"] = deviations
+        if realism != "exact":
+            summary["sensor_realism"] = realism
         write_json_atomic(out_dir / agent / "summary.json", summary)
         summaries[agent] = summary
     return BenchResult(summaries)

@@ -372,4 +372,26 @@ def load_profile(name_or_path: str | Path) -> ObserverProfile:
                 f"observer profile {text!r}: not found in {PROFILES_DIR}; available: "
                 f"{', '.join(available_profiles())} (or pass a path to a YAML file)"
             )
-    return parse_config(ObserverProfile, load_yaml(path), str(path))
+    return parse_config(ObserverProfile, _with_base(load_yaml(path), path), str(path))
+
+
+def _with_base(data: object, path: Path) -> object:
+    """A profile with ``extends: <name>``: that packaged profile with this one's fields merged over it
+    (nested mappings field by field), so a variant states only what it changes."""
+    if not isinstance(data, dict) or "extends" not in data:
+        return data
+    data = dict(data)
+    base_name = str(data.pop("extends"))
+    base_path = PROFILES_DIR / f"{base_name}.yaml"
+    if not base_path.is_file():
+        raise ConfigError(
+            f"{path}: extends: no packaged profile {base_name!r}; "
+            f"available: {', '.join(available_profiles())}"
+        )
+    return _merged(_with_base(load_yaml(base_path), base_path), data)
+
+
+def _merged(base: object, over: object) -> object:
+    if isinstance(base, dict) and isinstance(over, dict):
+        return {**base, **{k: _merged(base.get(k), v) for k, v in over.items()}}
+    return over

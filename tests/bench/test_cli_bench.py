@@ -340,7 +340,7 @@ def test_resume_refuses_another_set_observer_or_mission(
     assert rc == 2 and "outside this set" in error_line(err)
     rc, err = run(bench(out, *mission, "--resume", "--observer", "oracle", count=2), capsys)
     line = error_line(err)
-    assert rc == 2 and "observer 'vlm-default'" in line and "'oracle'" in line
+    assert rc == 2 and "observer 'vlm-realistic'" in line and "'oracle'" in line
     longer = tmp_path / "longer.yaml"
     longer.write_text("actions:\n  max_actions: 12\n")
     rc, err = run(bench(out, "--mission", str(longer), "--resume", count=2), capsys)

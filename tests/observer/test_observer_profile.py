@@ -95,3 +95,17 @@ def test_unknown_profile_name_lists_the_available_ones() -> None:
 def test_missing_file_is_a_clear_error(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="no such file"):
         load_profile(tmp_path / "absent.yaml")
+
+
+def test_a_profile_extends_another_field_by_field(tmp_path: Path) -> None:
+    harsh, base = load_profile("vlm-harsh"), load_profile("vlm-realistic")
+    assert harsh.realism is not None and base.realism is not None
+    assert harsh.realism.recall.mid_px > base.realism.recall.mid_px
+    assert harsh.realism.latent.persistence > base.realism.latent.persistence
+    # What it does not state is the base's, nested fields included.
+    assert harsh.realism.recall.min_px == base.realism.recall.min_px
+    assert harsh.detection == base.detection and harsh.band == base.band
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("extends: no-such-profile\nname: bad\n")
+    with pytest.raises(ConfigError, match="extends: no packaged profile 'no-such-profile'"):
+        load_profile(bad)

@@ -36,18 +36,18 @@ class Recording(StructuredPlanner):
         return super().decide(ctx)
 
 
-CLAIM_2_OF_3 = ViewObservation(
+CLAIM_1_OF_3 = ViewObservation(
     view="front",
     match=MatchType.STRONG_SEMANTIC,
     confidence=0.8,
     role=SemanticRole.CANONICAL_TARGET,
-    verification_cues_met=("rotating drum", "white cab"),
+    verification_cues_met=("rotating drum",),
 )
-"""A strong-semantic claim meeting two of the cue's three verification cues (image point set per run)."""
+"""A strong-semantic claim meeting one of the cue's three verification cues (image point set per run)."""
 
 
 def claim_one_place(
-    variant: str, cue: TargetCue | None = CUE, claim: ViewObservation = CLAIM_2_OF_3
+    variant: str, cue: TargetCue | None = CUE, claim: ViewObservation = CLAIM_1_OF_3
 ) -> tuple[AeroBeliefAgent, Recording]:
     """The ``variant`` agent after ``claim`` at one place 12 m ahead, step after step."""
     method = MethodConfig(ablation=ABLATIONS[variant])

@@ -171,7 +171,8 @@ def test_stop_without_any_claim_keeps_searching() -> None:
 
 def test_a_single_step_claim_is_not_enough_to_stop() -> None:
     views, uv = _truck_scene(8.0)
-    backbone = make_backbone(BIG_TARGET, stop_corroboration_steps=2)
+    # From one place: whether that is enough is test_looks_from_one_place_are_one_piece_of_evidence's.
+    backbone = make_backbone(BIG_TARGET, stop_corroboration_steps=2, stop_corroboration_baseline_m=0.0)
     first = backbone.filter(
         STOP, make_ctx(POSE, 6.0, step=3, target=BIG_TARGET, observations=[_claim(uv)]), views
     )
@@ -202,13 +203,59 @@ def test_with_a_cue_the_core_verification_cues_must_be_met() -> None:
     cue = TargetCue("cement truck", verification_cues=("rotating drum", "white cab"))
     backbone = make_backbone(BIG_TARGET, cue=cue)
     unmet = backbone.verify_stop(make_ctx(POSE, 6.0, target=BIG_TARGET, observations=[_claim(uv)]), views)
-    assert not unmet.passed and "verification cues 0% met" in unmet.reason
+    assert not unmet.passed and "verification cues: category 0% met" in unmet.reason
     met = replace(_claim(uv), verification_cues_met=("rotating drum", "white cab"))
     # Half of the claims at that place verified: a look-alike is claimed too, but rarely verified.
     half = backbone.verify_stop(make_ctx(POSE, 6.0, step=11, target=BIG_TARGET, observations=[met]), views)
     assert not half.passed and "look-alike" in half.reason
     ok = backbone.verify_stop(make_ctx(POSE, 6.0, step=12, target=BIG_TARGET, observations=[met]), views)
     assert ok.passed
+
+
+HYDRANT_CUE = TargetCue(
+    "fire hydrant",
+    discriminative_attributes=("red color", "chained cap"),
+    verification_cues=("two side nozzles", "domed cap", "short post", "red color", "chained cap"),
+)
+
+
+def test_category_mates_are_told_apart_by_the_attributes_not_the_category_cues() -> None:
+    """Every hydrant meets the category cues, so a VLM's miss of one of them says little; only the
+    attributes tell the target from another hydrant."""
+    views, uv = _truck_scene(8.0)
+    backbone = make_backbone(
+        BIG_TARGET, cue=HYDRANT_CUE, stop_min_cue_share=0.6, stop_min_attribute_share=1.0
+    )
+
+    def check(*met: str) -> str | None:
+        obs = replace(_claim(uv), verification_cues_met=met)
+        backbone.reset()
+        result = backbone.verify_stop(make_ctx(POSE, 6.0, target=BIG_TARGET, observations=[obs]), views)
+        return None if result.passed else result.reason
+
+    mate = check("two side nozzles", "domed cap", "short post", "red color")
+    assert mate is not None and "category 100% met (>= 60%), attributes 50% met (>= 100%)" in mate
+    assert check("two side nozzles", "domed cap", "red color", "chained cap") is None  # one missed
+    assert check("two side nozzles", "red color", "chained cap") is not None  # 1 of 3 < 60 %
+
+
+def test_looks_from_one_place_are_one_piece_of_evidence() -> None:
+    views, uv = _truck_scene(8.0)
+    backbone = make_backbone(BIG_TARGET, stop_corroboration_steps=2, stop_corroboration_baseline_m=4.0)
+    for step in (3, 4):  # turning in place: the same viewpoint twice
+        here = backbone.filter(
+            STOP, make_ctx(POSE, 6.0, step=step, target=BIG_TARGET, observations=[_claim(uv)]), views
+        )
+        assert here.action is not Action.STOP
+    assert here.stop_check is not None and "one viewpoint repeats its mistakes" in here.stop_check.reason
+    # The truck seen again from 5 m to the side (its near face's point moves with the pose).
+    aside = Pose(0.0, -5.0, -6.0, 0.0)
+    truck = Box(9.5, 0.0, 1.5, 5.75, 0.0, 4.0)
+    views2 = render_viewset(aside, [truck], size=256)
+    u, v, _ = world_to_pixel(views2["front"], 8.0, 0.0, -2.0)
+    ctx = make_ctx(aside, 6.0, step=5, target=BIG_TARGET, observations=[_claim((u, v))])
+    decision = backbone.filter(STOP, ctx, views2)
+    assert decision.action is Action.STOP, decision.reason
 
 
 TRUCK_CUE = TargetCue("cement truck", verification_cues=("rotating drum", "white cab"))

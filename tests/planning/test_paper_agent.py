@@ -8,7 +8,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
-from test_agent_lookalike import CLAIM_2_OF_3, claim_one_place
+from test_agent_lookalike import CLAIM_1_OF_3, claim_one_place
 from test_backbone_stop import POSE, STOP, _claim, _truck_scene
 from test_backbone_support import BIG_TARGET, make_backbone, make_ctx
 
@@ -61,7 +61,7 @@ def test_the_paper_marks_no_look_alike_places(variant: str, places: int) -> None
 @pytest.mark.parametrize("match", [MatchType.EXACT, MatchType.STRONG_SEMANTIC])
 def test_per_view_verification_is_the_papers(match: MatchType) -> None:
     # Two of three cues: the paper's shares (0.6 exact, 0.3 strong) keep the claim, the strict refuse it.
-    claim = replace(CLAIM_2_OF_3, match=match)
+    claim = replace(CLAIM_1_OF_3, match=match, verification_cues_met=("rotating drum", "white cab"))
     for variant, kept in [
         ("aerobelief-paper", match),
         ("paper+strict-verification", MatchType.WEAK_CONTEXTUAL),
