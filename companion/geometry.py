@@ -99,6 +99,26 @@ def unit_rays(intrinsics: CameraIntrinsics) -> FloatArray:
     return _unit_rays_cached(k.width, k.height, k.fx, k.fy, k.cx, k.cy)
 
 
+def z_to_ray_factor(intrinsics: CameraIntrinsics) -> npt.NDArray[np.float32]:
+    """Per-pixel factor from z-depth to ray depth, sqrt(1 + x^2 + y^2) at pixel centres (x, y the
+    normalised image coordinates), from the cached unit rays."""
+    return (1.0 / unit_rays(intrinsics)[..., 2]).astype(np.float32)
+
+
+def centre_patch_below(
+    depth_m: npt.NDArray[np.floating], intrinsics: CameraIntrinsics, down_optical: FloatArray, fraction: float
+) -> tuple[FloatArray, FloatArray]:
+    """The centre patch (``fraction`` of each side) of a depth image and, per pixel, how much of its ray
+    points down (``down_optical``: world down in the camera's optical frame): depth times that is the
+    height of the return below the camera."""
+    rows, cols = depth_m.shape
+    half_r = max(1, round(rows * fraction / 2))
+    half_c = max(1, round(cols * fraction / 2))
+    r0, c0 = max(0, rows // 2 - half_r), max(0, cols // 2 - half_c)
+    window = (slice(r0, r0 + 2 * half_r), slice(c0, c0 + 2 * half_c))
+    return depth_m[window].astype(np.float64), unit_rays(intrinsics)[window] @ down_optical
+
+
 def depth_to_world_points(
     frame: CameraFrame, stride: int = 1, max_range_m: float | None = None
 ) -> tuple[FloatArray, npt.NDArray[np.bool_]]:

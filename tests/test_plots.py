@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from companion.cli import main
+from sim.figures import Figure, LegendEntry, colour_bar, legend_strip, titled, vstack
 from sim.world.generator import SCENE_KINDS
-from sim.world.preview import Figure, LegendEntry, colour_bar, legend_strip, titled, vstack, write_preview
+from sim.world.preview import write_preview
 
 
 def test_an_unknown_scene_kind_is_refused_with_the_known_kinds(

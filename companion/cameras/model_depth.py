@@ -30,18 +30,12 @@ from pydantic import Field
 
 from companion.cameras.depth import DepthImage, MonocularDepth
 from companion.configbase import ConfigError, StrictModel
-from companion.geometry import unit_rays
+from companion.geometry import centre_patch_below, z_to_ray_factor
 from companion.types import CameraIntrinsics
 
 F32 = npt.NDArray[np.float32]
 MODEL_TYPE = "depth_anything"
 CHECKPOINT_HINT = "use a Depth-Anything-V2-Metric-Outdoor-{Small,Base,Large}-hf checkpoint"
-
-
-def z_to_ray_factor(intrinsics: CameraIntrinsics) -> F32:
-    """Per-pixel factor from z-depth to ray depth, sqrt(1 + x^2 + y^2) at pixel centres (x, y the
-    normalised image coordinates), from the same cached rays the rest of the project uses."""
-    return (1.0 / unit_rays(intrinsics)[..., 2]).astype(np.float32)
 
 
 def _one_line(err: BaseException) -> str:
@@ -224,15 +218,10 @@ class ScaleCheck:
         depth = down.depth_m
         if depth.size == 0:
             return None
-        rows, cols = depth.shape
-        half_r = max(1, round(rows * cfg.patch_fraction / 2))
-        half_c = max(1, round(cols * cfg.patch_fraction / 2))
-        r0, c0 = max(0, rows // 2 - half_r), max(0, cols // 2 - half_c)
-        patch = depth[r0 : r0 + 2 * half_r, c0 : c0 + 2 * half_c].astype(np.float64)
-        rays = unit_rays(down.intrinsics)[r0 : r0 + 2 * half_r, c0 : c0 + 2 * half_c]
         # World down in the optical frame (x right, y down, z forward) of a level camera pitched down.
         p = math.radians(down_pitch_deg)
-        down_component = rays @ np.array([0.0, math.cos(p), math.sin(p)])
+        down_optical = np.array([0.0, math.cos(p), math.sin(p)])
+        patch, down_component = centre_patch_below(depth, down.intrinsics, down_optical, cfg.patch_fraction)
         ok = (
             np.isfinite(patch)
             & (patch > 0.0)

@@ -23,7 +23,7 @@ import numpy.typing as npt
 
 from companion.cameras.calibration import Resampler
 from companion.cameras.depth import DepthImage
-from companion.geometry import unit_rays
+from companion.geometry import z_to_ray_factor
 from companion.types import CameraIntrinsics
 
 DepthKind = Literal["z", "ray"]
@@ -56,7 +56,7 @@ def metric_ray_depth(
     depth = raw.astype(np.float32) * np.float32(scale_m)
     depth[raw == 0] = np.nan
     if kind == "z":
-        depth /= unit_rays(intrinsics)[..., 2].astype(np.float32)
+        depth *= z_to_ray_factor(intrinsics)
     return depth
 
 

@@ -15,7 +15,7 @@ import numpy as np
 from pydantic import Field
 
 from companion.configbase import StrictModel
-from companion.geometry import depth_to_world_points, unit_rays
+from companion.geometry import centre_patch_below, depth_to_world_points
 from companion.types import CameraFrame, ViewSet
 
 DOWN_VIEW = "down"
@@ -36,13 +36,10 @@ def down_camera_agl_m(frame: CameraFrame, config: DownCameraAglConfig | None = N
     depth = frame.depth_m
     if depth.size == 0:
         return None
-    rows, cols = depth.shape
-    half_r = max(1, round(rows * cfg.patch_fraction / 2))
-    half_c = max(1, round(cols * cfg.patch_fraction / 2))
-    r0, c0 = rows // 2 - half_r, cols // 2 - half_c
-    patch = depth[r0 : r0 + 2 * half_r, c0 : c0 + 2 * half_c].astype(np.float64)
-    rays = unit_rays(frame.depth_intrinsics)[r0 : r0 + 2 * half_r, c0 : c0 + 2 * half_c]
-    down_component = rays @ frame.tf_camera_to_world[:3, :3].T[:, 2]
+    down_optical = frame.tf_camera_to_world[:3, :3].T[:, 2]
+    patch, down_component = centre_patch_below(
+        depth, frame.depth_intrinsics, down_optical, cfg.patch_fraction
+    )
     hit = np.isfinite(patch) & (patch > 0.0) & (patch < frame.max_range_m - 1e-3)
     if hit.mean() < cfg.min_hit_fraction:
         return None

@@ -27,13 +27,11 @@ from companion.geometry import GridMap
 from companion.telemetry.replay import RecordError, read_json
 from sim.bench.metrics import SIZE_CLASSES, TERMINATIONS, UNFINISHED, score, scored, summarize
 from sim.bench.protocol import UAV_ON
-from sim.world.preview import (
+from sim.figures import (
     BLACK,
     BOX_BGR,
     END_BGR,
-    MAP_PX_PER_M,
     NO_DATA_BGR,
-    SEARCH_HALF_M,
     START_BGR,
     TARGET_BGR,
     Figure,
@@ -46,8 +44,12 @@ from sim.world.preview import (
     legend_strip,
     text_width,
     titled,
-    top_down_map,
     vstack,
+)
+from sim.world.preview import (
+    MAP_PX_PER_M,
+    SEARCH_HALF_M,
+    top_down_map,
 )
 
 Z95 = 1.959964

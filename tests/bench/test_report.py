@@ -34,7 +34,7 @@ from sim.bench.report import (
     termination_chart,
     trajectory_figure,
 )
-from sim.world.preview import BOX_BGR, NO_DATA_BGR
+from sim.figures import BOX_BGR, NO_DATA_BGR
 
 
 def test_a_layer_is_drawn_north_up_and_east_right() -> None:

@@ -22,10 +22,9 @@ from companion.cameras.model_depth import (
     TransformersMonocularDepth,
     choose_reference_agl_m,
     load_monocular_depth,
-    z_to_ray_factor,
 )
 from companion.configbase import ConfigError
-from companion.geometry import unit_rays
+from companion.geometry import unit_rays, z_to_ray_factor
 from companion.testing import Box, render_viewset
 from companion.types import CameraIntrinsics, Pose
 
