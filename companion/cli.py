@@ -113,6 +113,17 @@ def cmd_perf(args: argparse.Namespace) -> int:
         result = benchmark_render(generate_scene(args.seed, None), seconds=args.seconds)
     elif args.what in ("actions", "px4"):
         result = _perf_actions(args)
+    elif args.what == "bench":
+        from sim.bench.perf import perf_bench
+
+        result = perf_bench(
+            episodes=args.episodes,
+            workers=args.workers,
+            split=args.split,
+            agent=args.agent,
+            observer=args.observer,
+            progress=_progress,
+        )
     else:
         from sim.autopilot.perf import measure_realtime_factor
         from sim.sitl import perf_sitl_flight
@@ -499,7 +510,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     perf = sub.add_parser("perf", help="benchmarks printing JSON")
-    perf.add_argument("what", choices=["core", "render", "sitl", "vlm", "actions", "px4"])
+    perf.add_argument("what", choices=["core", "render", "sitl", "vlm", "actions", "px4", "bench"])
     perf.add_argument("--endpoint", default=None, help="perf vlm: OpenAI-compatible base URL")
     perf.add_argument("--model", default="Qwen/Qwen3-VL-8B-Instruct", help="perf vlm: served model name")
     perf.add_argument("--views", type=bounded(int, 1), default=8, help="perf vlm: number of view requests")
@@ -529,6 +540,15 @@ def build_parser() -> argparse.ArgumentParser:
     perf.add_argument(
         "--repeats", type=bounded(int, 1), default=3, help="perf actions/px4: rounds of every action"
     )
+    perf.add_argument(
+        "--episodes", type=bounded(int, 1), default=20, help="perf bench: the first N episodes of --split"
+    )
+    perf.add_argument(
+        "--workers", type=bounded(int, 1), default=2, help="perf bench: processes of the pooled run"
+    )
+    perf.add_argument("--split", choices=["dev", "test"], default="dev", help="perf bench: episode split")
+    perf.add_argument("--agent", default="aerobelief", help="perf bench: agent")
+    perf.add_argument("--observer", default="vlm-realistic", help="perf bench: simulated observer profile")
     perf.set_defaults(func=cmd_perf)
 
     eps = sub.add_parser("episodes", help="generate or inspect episode sets")

@@ -12,6 +12,7 @@ checked before the first episode starts, and fails with a ``ConfigError``.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import hashlib
 import json
 import math
@@ -24,6 +25,7 @@ import traceback
 import zlib
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -202,8 +204,6 @@ def run_episode(
     realism: str | SensorRealism = "exact",
 ) -> dict[str, Any]:
     """Run one episode to its end and return its record (metrics included)."""
-    if preset(realism).is_exact:  # the call as it always was
-        return simulate_episode(episode, agent_name, mission, observer_profile).record
     return simulate_episode(episode, agent_name, mission, observer_profile, realism=realism).record
 
 
@@ -228,6 +228,7 @@ def simulate_episode(
     observer_profile: str,
     protocol: BenchmarkProtocol = UAV_ON,
     realism: str | SensorRealism = "exact",
+    instrument: Callable[[MissionSupervisor], AbstractContextManager[Any]] | None = None,
 ) -> SimulatedEpisode:
     """Run one episode; also hand back the agent (its final maps) and the scene, for plots.
 
@@ -237,7 +238,10 @@ def simulate_episode(
     ``perception.vlm``) is ended early and recorded with termination ``error``.
 
     ``realism`` (``sim.bench.sensor_realism``) degrades what the agent senses (depth, height, pose)
-    while the vehicle, the observer and the metrics stay true; ``exact`` builds none of it."""
+    while the vehicle, the observer and the metrics stay true; ``exact`` builds none of it.
+
+    ``instrument`` (``sim.bench.perf``) is entered around the mission with its supervisor, to time
+    the supervisor's collaborators from the outside; it must leave the record as it would be."""
     from sim.bench.kinematic import KinematicVehicle
     from sim.observer import SimulatedObserver, load_profile
     from sim.render import SimCameraRig
@@ -297,7 +301,8 @@ def simulate_episode(
     supervisor = MissionSupervisor(vehicle, agent_rig, perception, agent, target, settings, recorder)
     # Past the limit the mission ends at its next step: flying on blind would only score the outage.
     perception.on_limit = supervisor.abort_requested.set
-    outcome = asyncio.run(supervisor.run())
+    with instrument(supervisor) if instrument is not None else contextlib.nullcontext():
+        outcome = asyncio.run(supervisor.run())
     termination, error = outcome.termination, outcome.error
     if perception.tripped:
         termination, error = "error", perception.reason
