@@ -2,7 +2,7 @@
 # per (object, viewpoint cell), category-mates meeting category-level cues, localisation errors growing
 # as objects shrink, recall from pixel size and contrast at the VLM's image width, persistent
 # look-alike hallucinations, band errors for every size class and a paraphrased, incomplete cue.
-# Every number and its source: vlm-realistic.md beside this file. Not the default profile.
+# Every number and its source: vlm-realistic.md beside this file. The benchmark's default profile.
 name: vlm-realistic
 description: >-
   A VLM whose mistakes repeat from similar viewpoints, that claims other instances of the target's
