@@ -126,10 +126,8 @@ class AeroBeliefAgent:
         self.belief = BeliefMap(
             cfg.belief, cfg.bands, cfg.ablation, start_pose.north_m, start_pose.east_m, half
         )
-        footprint_m2 = target.footprint_m2 or cfg.execution.default_footprint_m2.of(target.size_class)
-        tree_config = cfg.coverage.quadtree.model_copy(
-            update={"footprint": cfg.coverage.quadtree.footprint.for_target(footprint_m2)}
-        )
+        footprint = cfg.coverage.quadtree.footprint.for_target(cfg.execution.footprint_m2(target))
+        tree_config = cfg.coverage.quadtree.model_copy(update={"footprint": footprint})
         self.coverage = CoverageQuadtree(tree_config, start_pose.north_m, start_pose.east_m, half)
         self.guidance = RegionalGuidanceModule(cfg.coverage, self.steps, cfg.ablation.commitment)
         self.backbone = ExecutionBackbone(

@@ -104,8 +104,7 @@ class StopVerifier:
         self.config = config
         self.cue = cue
         self.metric = metric
-        footprint = target.footprint_m2 or config.default_footprint_m2.of(target.size_class)
-        self.size_correction_m = config.reference_offset_factor * math.sqrt(footprint)
+        self.size_correction_m = config.reference_offset_factor * math.sqrt(config.footprint_m2(target))
         self.reset()
 
     def reset(self) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pydantic import Field, model_validator
 
 from companion.configbase import StrictModel
-from companion.types import SizeClass
+from companion.types import SizeClass, TargetSpec
 
 
 class DistanceBands(StrictModel):
@@ -184,6 +184,10 @@ class ExecutionConfig(StrictModel):
         if self.min_altitude_agl_m >= self.max_altitude_agl_m:
             raise ValueError("min_altitude_agl_m must be below max_altitude_agl_m")
         return self
+
+    def footprint_m2(self, target: TargetSpec) -> float:
+        """The target's footprint, else its size class's default."""
+        return target.footprint_m2 or self.default_footprint_m2.of(target.size_class)
 
     @property
     def clearance_m(self) -> float:

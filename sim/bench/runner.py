@@ -278,7 +278,7 @@ def simulate_episode(
 
     def observer() -> Any:
         sim_observer = SimulatedObserver(scene, object_id, target, load_profile(observer_profile), seed=seed)
-        if isinstance(agent_rig, MeasuringRig):
+        if sensors.is_exact:
             return sim_observer
         from sim.bench.sensor_realism import TrueFrameObserver
 
