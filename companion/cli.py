@@ -107,10 +107,12 @@ def cmd_perf(args: argparse.Namespace) -> int:
             raise ConfigError("perf vlm: give --endpoint URL (an OpenAI-compatible server)")
         result = asyncio.run(perf_vlm(args.endpoint, args.model, n_views=args.views))
     elif args.what == "render":
-        from sim.render import benchmark_render
+        from sim.render import RenderConfig, benchmark_render
         from sim.world.generator import generate_scene
 
-        result = benchmark_render(generate_scene(args.seed, None), seconds=args.seconds)
+        config = RenderConfig(lp_num_threads=args.lp_threads)
+        result = benchmark_render(generate_scene(args.seed, None), seconds=args.seconds, config=config)
+        result["lp_num_threads"] = os.environ.get("LP_NUM_THREADS", "all cores")
     elif args.what in ("actions", "px4"):
         result = _perf_actions(args)
     elif args.what == "bench":
@@ -519,6 +521,13 @@ def build_parser() -> argparse.ArgumentParser:
     perf.add_argument("--seed", type=int, default=1, help="perf render: scene seed")
     perf.add_argument(
         "--seconds", type=bounded(float, 0, low_open=True), default=2.0, help="perf render: duration"
+    )
+    perf.add_argument(
+        "--lp-threads",
+        type=bounded(int, 0),
+        default=1,
+        help="perf render: Mesa llvmpipe threads unless LP_NUM_THREADS is set (1, as a benchmark "
+        "worker uses; 0: all cores)",
     )
     perf.add_argument(
         "--actions", type=bounded(int, 1), default=5, help="perf sitl: actions of the short flight"

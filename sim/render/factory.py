@@ -112,42 +112,51 @@ def benchmark_poses(
     return poses
 
 
+PASSES: tuple[str, ...] = ("rgb+depth+ids", "depth+ids")
+"""What a benchmarked render produces: everything (a VLM, the ground station), or only what the
+simulated observer and the execution backbone read."""
+
+
 def benchmark_render(
     scene: SceneLike,
     backends: Sequence[str] = ("moderngl", "embree"),
     sizes: Sequence[tuple[int, int]] = ((256, 256), (512, 512)),
     seconds: float = 2.0,
     config: RenderConfig | None = None,
-    rgb: bool = True,
+    passes: Sequence[str] = PASSES,
 ) -> dict[str, dict[str, Any]]:
-    """Four-view sets per second per backend and size (RGB and depth both at that size; depth and
-    ids only with ``rgb=False``, which is what the simulated observer needs).
+    """Four-view sets per second per backend, size and pass (``PASSES``; RGB, when rendered, at the
+    depth's size).
 
-    Returns ``{"<backend>": {"<w>x<h>": {"sets_per_s": float, "sets": int, "seconds": float}}}``;
-    a backend that cannot start maps to ``{"error": "<why>"}``. Scene set-up is not timed.
+    Returns ``{"<backend>": {"device": str, "<w>x<h>": {"<pass>": {"sets_per_s": float, "sets": int,
+    "seconds": float}}}}``; a backend that cannot start maps to ``{"error": "<why>"}``. Scene set-up
+    is not timed.
     """
+    unknown = set(passes) - set(PASSES)
+    if unknown:
+        raise ValueError(f"unknown render passes {sorted(unknown)}; allowed: {', '.join(PASSES)}")
     results: dict[str, dict[str, Any]] = {}
     poses = benchmark_poses(scene)
     for backend in backends:
         per_size: dict[str, Any] = {}
-        for size in sizes:
-            try:
-                renderer = make_renderer(
-                    scene, backend, rgb_size=size if rgb else None, depth_size=size, config=config
-                )
-            except Exception as err:  # a missing backend is a result, not a crash
-                per_size = {"error": f"{type(err).__name__}: {err}"}
-                break
-            with renderer:
-                renderer.render(poses[0])
-                sets, start = 0, time.perf_counter()
-                while (elapsed := time.perf_counter() - start) < seconds:
-                    renderer.render(poses[sets % len(poses)])
-                    sets += 1
-            per_size[f"{size[0]}x{size[1]}"] = {
-                "sets_per_s": sets / elapsed,
-                "sets": sets,
-                "seconds": elapsed,
-            }
+        try:
+            for size in sizes:
+                for name in passes:
+                    rgb = size if name == "rgb+depth+ids" else None
+                    renderer = make_renderer(scene, backend, rgb_size=rgb, depth_size=size, config=config)
+                    with renderer:
+                        per_size["device"] = renderer.device
+                        renderer.render(poses[0])
+                        sets, start = 0, time.perf_counter()
+                        while (elapsed := time.perf_counter() - start) < seconds:
+                            renderer.render(poses[sets % len(poses)])
+                            sets += 1
+                    per_size.setdefault(f"{size[0]}x{size[1]}", {})[name] = {
+                        "sets_per_s": sets / elapsed,
+                        "sets": sets,
+                        "seconds": elapsed,
+                    }
+        except Exception as err:  # a missing backend is a result, not a crash
+            per_size = {"error": f"{type(err).__name__}: {err}"}
         results[backend] = per_size
     return results

@@ -17,6 +17,7 @@ outside the frustum are skipped. All GL calls run on one dedicated thread that o
 
 from __future__ import annotations
 
+import ctypes
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -32,6 +33,23 @@ from sim.render.camera import RigSpec, clip_from_relative, draw_ranges, frustum_
 from sim.render.config import RenderConfig
 from sim.render.mesh import SceneMesh
 from sim.render.shading import GLSL_SHADING, glsl_uniforms
+
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt parameters
+
+
+def keep_freed_memory() -> None:
+    """Let glibc keep freed image buffers for the next frame instead of returning them to the kernel.
+
+    Every render allocates its images afresh (the caller owns them). With glibc's defaults they are
+    mmapped or trimmed on free, and the next frame faults them back in page by page: about a fifth
+    of a depth render's time, measured on llvmpipe here. Process-wide; a no-op off glibc.
+    """
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return
+    mallopt(_M_MMAP_THRESHOLD, 32 << 20)  # glibc's largest (64-bit); larger images are mmapped
+    mallopt(_M_TRIM_THRESHOLD, 256 << 20)
 
 
 def create_gl_context() -> moderngl.Context:
@@ -113,7 +131,11 @@ float sun_visibility(vec3 n) {
 void main() {
     float dist = length(v_rel);
 #ifdef GEOM
-    int id = v_inst >= 0 ? v_inst : texelFetch(u_terrain_ids, terrain_texel(), 0).r;
+#ifdef TERRAIN
+    int id = texelFetch(u_terrain_ids, terrain_texel(), 0).r;
+#else
+    int id = v_inst;
+#endif
     bool in_range = dist < u_max_range;
     o_depth = in_range ? dist : u_max_range;
     o_id = in_range ? id : 0;
@@ -121,8 +143,11 @@ void main() {
 #ifdef COLOR
     vec3 n = normalize(v_normal);
     if (dot(n, v_rel) > 0.0) n = -n;
-    vec3 base = v_inst >= 0 ? v_color * object_texture(v_pos)
-                            : texture(u_terrain_colors, terrain_uv()).rgb * ground_texture(v_pos.xy);
+#ifdef TERRAIN
+    vec3 base = texture(u_terrain_colors, terrain_uv()).rgb * ground_texture(v_pos.xy);
+#else
+    vec3 base = v_color * object_texture(v_pos);
+#endif
     o_color = vec4(clamp(shade(base, n, sun_visibility(n), dist), 0.0, 1.0), 1.0);
 #endif
 }
@@ -174,8 +199,10 @@ void main() {}
 """
 
 
-def _fragment_source(body: str, geom: bool, color: bool) -> str:
+def _fragment_source(body: str, geom: bool, color: bool, terrain: bool = False) -> str:
     defines = ["#version 330"]
+    if terrain:
+        defines.append("#define TERRAIN")
     if geom:
         defines += ["#define GEOM", f"#define LOC_DEPTH {int(color)}", f"#define LOC_ID {int(color) + 1}"]
     if color:
@@ -228,6 +255,18 @@ def shadow_matrix(mesh: SceneMesh, sun_ned: F64) -> tuple[F64, float]:
 
 
 @dataclass
+class _Surface:
+    """The program drawing one kind of surface (terrain or objects) into a target."""
+
+    program: moderngl.Program
+    vao: moderngl.VertexArray
+
+    def release(self) -> None:
+        self.vao.release()
+        self.program.release()
+
+
+@dataclass
 class _Target:
     """Framebuffer of one pass: the four views stacked vertically."""
 
@@ -237,15 +276,15 @@ class _Target:
     depth_buffer: moderngl.Renderbuffer
     geom: bool
     color: bool
-    program: moderngl.Program
+    terrain: _Surface
+    objects: _Surface
     sky_program: moderngl.Program
-    vao: moderngl.VertexArray
     sky_vao: moderngl.VertexArray
 
     def release(self) -> None:
-        self.vao.release()
+        self.terrain.release()
+        self.objects.release()
         self.sky_vao.release()
-        self.program.release()
         self.sky_program.release()
         self.fbo.release()
         self.depth_buffer.release()
@@ -274,6 +313,7 @@ class ModernGLRenderer(Renderer):
     # -- set-up (GL thread) ------------------------------------------------------------------------------
 
     def _setup(self) -> None:
+        keep_freed_memory()
         if self.config.lp_num_threads > 0:
             os.environ.setdefault("LP_NUM_THREADS", str(self.config.lp_num_threads))
         try:
@@ -363,12 +403,22 @@ class ModernGLRenderer(Renderer):
             tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
         depth_buffer = ctx.depth_renderbuffer(size)
         fbo = ctx.framebuffer(color_attachments=textures, depth_attachment=depth_buffer)
-        program = ctx.program(vertex_shader=_VERTEX, fragment_shader=_fragment_source(_FRAGMENT, geom, color))
         sky_program = ctx.program(
             vertex_shader=_SKY_VERTEX, fragment_shader=_fragment_source(_SKY_FRAGMENT, geom, color)
         )
-        for prog in (program, sky_program):
-            _set_uniforms(prog, self._uniforms)
+        _set_uniforms(sky_program, self._uniforms)
+        sky_vao = ctx.vertex_array(sky_program, [])
+        terrain, objects = (self._make_surface(geom, color, terrain) for terrain in (True, False))
+        return _Target(k, fbo, textures, depth_buffer, geom, color, terrain, objects, sky_program, sky_vao)
+
+    def _make_surface(self, geom: bool, color: bool, terrain: bool) -> _Surface:
+        """A program of its own per surface kind: a fragment then computes only its kind's id and
+        colour (a branch on the vertex's kind would run both sides on mixed pixel blocks)."""
+        ctx = self._ctx
+        program = ctx.program(
+            vertex_shader=_VERTEX, fragment_shader=_fragment_source(_FRAGMENT, geom, color, terrain)
+        )
+        _set_uniforms(program, self._uniforms)
         if color:
             _write(program, "u_shadow_from_world", self._shadow_matrix)
         layout = [
@@ -379,8 +429,7 @@ class ModernGLRenderer(Renderer):
         ]
         used = [entry for entry in layout if program.get(entry[2], None) is not None]
         vao = ctx.vertex_array(program, used, index_buffer=self._index_buffer, index_element_size=4)
-        sky_vao = ctx.vertex_array(sky_program, [])
-        return _Target(k, fbo, textures, depth_buffer, geom, color, program, sky_program, vao, sky_vao)
+        return _Surface(program, vao)
 
     # -- rendering (GL thread) ---------------------------------------------------------------------------
 
@@ -422,19 +471,29 @@ class ModernGLRenderer(Renderer):
         # by geometry or by the sky pass.
         target.fbo.viewport = (0, 0, k.width, len(tfs) * k.height)
         target.fbo.clear(depth=1.0)
-        ctx.enable(moderngl.DEPTH_TEST)
-        ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
+        # Every triangle faces its outward normal (sim.render.mesh), so back faces are never seen.
+        ctx.enable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        ctx.disable(moderngl.BLEND)
+        ctx.front_face, ctx.cull_face = "ccw", "back"
         mesh = self.mesh
+        split = mesh.terrain_units
+        kinds = ((target.terrain, slice(0, split)), (target.objects, slice(split, None)))
         for view, tf in enumerate(tfs):
             y0 = view * k.height
             target.fbo.viewport = (0, y0, k.width, k.height)
             ctx.depth_func = "<"
-            _write(target.program, "u_clip_from_rel", _mat(clip_from_relative(tf, k, cfg.near_m, far_m)))
-            _set_uniforms(target.program, {"u_cam": tuple(float(x) for x in tf[:3, 3])})
+            clip = _mat(clip_from_relative(tf, k, cfg.near_m, far_m))
+            cam = tuple(float(x) for x in tf[:3, 3])
             visible = frustum_visible(tf, k, cfg.near_m, far_m, mesh.unit_center_ned, mesh.unit_radius_m)
-            ranges = draw_ranges(visible, mesh.unit_first, mesh.unit_count, cfg.cull_merge_gap_triangles)
-            for first_triangle, triangles in ranges:
-                target.vao.render(moderngl.TRIANGLES, vertices=3 * triangles, first=3 * first_triangle)
+            for surface, units in kinds:
+                first, count = mesh.unit_first[units], mesh.unit_count[units]
+                ranges = draw_ranges(visible[units], first, count, cfg.cull_merge_gap_triangles)
+                if not ranges:
+                    continue
+                _write(surface.program, "u_clip_from_rel", clip)
+                _set_uniforms(surface.program, {"u_cam": cam})
+                for first_triangle, triangles in ranges:
+                    surface.vao.render(moderngl.TRIANGLES, vertices=3 * triangles, first=3 * first_triangle)
             # The sky last, at the far plane: the depth test leaves it only the pixels no surface took.
             if target.color:
                 _write(target.sky_program, "u_world_from_optical", _mat(tf[:3, :3]))

@@ -6,6 +6,10 @@ are grouped into *cull units* (terrain tiles, then objects sorted tile by tile),
 triangle range with a bounding sphere.
 Terrain vertices carry the instance id ``TERRAIN_LOOKUP``: their id and colour come from the terrain
 cell under the surface point (``TerrainLookup``), which keeps road edges crisp.
+
+Every surface is closed or seen from one side only (objects, the terrain from above), so every triangle is
+wound to face its outward normal (``_front_facing``) and a rasteriser may cull back faces. Terrain
+skirts, seen from either side of a crack, are two-sided: each is in the mesh once per winding.
 """
 
 from __future__ import annotations
@@ -105,6 +109,8 @@ class SceneMesh:
     """(U, 3) bounding-sphere centres."""
     unit_radius_m: F64
     terrain: TerrainLookup
+    terrain_units: int
+    """Units ``[0, terrain_units)`` are terrain tiles, the others objects."""
 
     @property
     def triangle_count(self) -> int:
@@ -137,6 +143,20 @@ class _Block:
     ids: I32
     triangles: I64
     unit: I64
+    two_sided: bool = False
+    """Triangles come in both windings (seen from either side); others face their normals."""
+
+
+def _front_facing(vertices: F64, normals: F64, triangles: I64) -> I64:
+    """``triangles`` with the corners of each reordered, where needed, so that its face normal
+    ``(b - a) x (c - a)`` in NED points away from its vertex normals. The projection flips image rows,
+    so that is counter-clockwise on screen seen from the normals' side: OpenGL's front face."""
+    corners = vertices[triangles]
+    face = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    flip = np.einsum("ij,ij->i", face, normals[triangles].sum(axis=1)) > 0.0
+    out = triangles.copy()
+    out[flip] = out[flip][:, [0, 2, 1]]
+    return out
 
 
 def _indexed(positions: F64, normals: F64) -> tuple[F64, F64, I64]:
@@ -377,10 +397,13 @@ class _HeightField:
         normals = np.concatenate([self.normals[i, j]] * 2)
         k = np.arange(n - 1)
         quads = np.stack([k, k + 1, n + k + 1, n + k], axis=-1)
-        return self._block(vertices, normals, quads, unit)
+        # Both windings: a crack may be looked into from either tile.
+        return self._block(vertices, normals, np.concatenate([quads, quads[:, ::-1]]), unit, two_sided=True)
 
     @staticmethod
-    def _block(vertices: F64, normals: F64, quads: npt.NDArray[np.int64], unit: int) -> _Block:
+    def _block(
+        vertices: F64, normals: F64, quads: npt.NDArray[np.int64], unit: int, two_sided: bool = False
+    ) -> _Block:
         tris = _quads_to_triangles(quads.reshape(-1, 4))
         return _Block(
             vertices,
@@ -389,6 +412,7 @@ class _HeightField:
             np.full(len(vertices), TERRAIN_LOOKUP, np.int32),
             tris,
             np.full(len(tris), unit, np.int64),
+            two_sided,
         )
 
 
@@ -448,13 +472,18 @@ def _terrain_lookup(t: Terrain) -> TerrainLookup:
 def build_scene_mesh(scene: SceneLike, config: RenderConfig) -> SceneMesh:
     """Triangulate the terrain and every primitive of ``scene`` (vectorised; once per scene)."""
     blocks = _terrain_blocks(scene.terrain, config)
+    n_tiles = int(blocks[-1].unit[-1]) + 1
     objects = _object_block(tuple(scene.objects), config)
     if objects is not None:
-        n_tiles = int(blocks[-1].unit[-1]) + 1
         blocks.append(dataclasses.replace(objects, unit=objects.unit + n_tiles))
     offsets = np.cumsum([0] + [len(b.vertices) for b in blocks[:-1]])
     vertices = np.concatenate([b.vertices for b in blocks])
-    triangles = np.concatenate([b.triangles + off for b, off in zip(blocks, offsets, strict=True)])
+    triangles = np.concatenate(
+        [
+            (b.triangles if b.two_sided else _front_facing(b.vertices, b.normals, b.triangles)) + off
+            for b, off in zip(blocks, offsets, strict=True)
+        ]
+    )
     tri_unit = np.concatenate([b.unit for b in blocks])
 
     # Units are contiguous by construction; only units that own triangles exist.
@@ -473,4 +502,5 @@ def build_scene_mesh(scene: SceneLike, config: RenderConfig) -> SceneMesh:
         unit_center_ned=0.5 * (lo + hi),
         unit_radius_m=0.5 * np.linalg.norm(hi - lo, axis=-1),
         terrain=_terrain_lookup(scene.terrain),
+        terrain_units=n_tiles,
     )

@@ -159,10 +159,17 @@ def test_camera_rig_renders_off_the_event_loop(backend: str) -> None:
 
 def test_benchmark_reports_sets_per_second(monkeypatch: pytest.MonkeyPatch) -> None:
     result = benchmark_render(DEMO, backends=("embree",), sizes=((24, 24), (32, 16)), seconds=0.05)
-    assert set(result) == {"embree"} and set(result["embree"]) == {"24x24", "32x16"}
-    assert all(v["sets_per_s"] > 0 and v["sets"] >= 1 for v in result["embree"].values())
-    depth_only = benchmark_render(DEMO, backends=("embree",), sizes=((24, 24),), seconds=0.05, rgb=False)
-    assert depth_only["embree"]["24x24"]["sets_per_s"] > 0
+    assert set(result) == {"embree"} and set(result["embree"]) == {"device", "24x24", "32x16"}
+    for size in ("24x24", "32x16"):
+        runs = result["embree"][size]
+        assert set(runs) == {"rgb+depth+ids", "depth+ids"}
+        assert all(v["sets_per_s"] > 0 and v["sets"] >= 1 for v in runs.values())
+    depth_only = benchmark_render(
+        DEMO, backends=("embree",), sizes=((24, 24),), seconds=0.05, passes=("depth+ids",)
+    )
+    assert set(depth_only["embree"]["24x24"]) == {"depth+ids"}
+    with pytest.raises(ValueError, match="unknown render passes"):
+        benchmark_render(DEMO, backends=("embree",), passes=("depth",))
     monkeypatch.setattr(gl_backend, "create_gl_context", _no_egl)
     missing = benchmark_render(DEMO, backends=("moderngl",), sizes=((24, 24),), seconds=0.05)
     assert "eglInitialize failed" in missing["moderngl"]["error"]

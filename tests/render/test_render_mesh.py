@@ -166,6 +166,35 @@ def test_simplified_terrain_is_within_tolerance_and_has_no_cracks(
     cast_down(be.ravel(), np.clip(bn.ravel(), 0.01, n - 0.01))
 
 
+def test_triangles_face_their_normals_and_skirts_are_two_sided() -> None:
+    """Back-face culling (the moderngl backend) relies on this winding."""
+    n = 64
+    # Flat in the south half, bumpy in the north: tiles of different steps meet (skirts).
+    bumps = np.sin(np.arange(n) / 2.0)
+    ramp = np.where(np.arange(n)[:, None] < n // 2, 0.0, np.add.outer(bumps, bumps)).astype(np.float32)
+    terrain = Terrain(
+        -32.0, -32.0, 1.0, ramp, np.zeros((n, n), np.uint8), np.zeros((n, n, 3), np.uint8), ("g",)
+    )
+    parts = (
+        box(3.0, 4.0, 1.0, 2.0, 3.0, yaw_deg=30.0),
+        cylinder(-5.0, 2.0, 0.5, 4.0),
+        Primitive(PrimitiveKind.CONE, 8.0, -6.0, 0.0, 2.0, 3.0, 4.0),
+    )
+    objects = tuple(single(k + 2, p) for k, p in enumerate(parts))
+    mesh = build_scene_mesh(TinyScene(terrain, objects), RenderConfig(terrain_tile_cells=8))
+    corners = mesh.triangle_vertices_ned.astype(np.float64)
+    face = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    normal = mesh.normals_ned[mesh.triangles].sum(axis=1)
+    facing = np.einsum("ij,ij->i", face, normal)
+    vertical = np.abs(face[:, 2]) < 1e-6 * np.linalg.norm(face, axis=1)
+    skirt = vertical & (mesh.triangle_ids == TERRAIN_LOOKUP)
+    assert skirt.any() and (mesh.triangle_ids != TERRAIN_LOOKUP).sum() > 0
+    assert np.all(facing[~skirt] < 0.0)
+    # Skirts cover their strips once in each winding: their face vectors cancel.
+    np.testing.assert_allclose(face[skirt].sum(axis=0), 0.0, atol=1e-6)
+    assert np.abs(face[skirt]).sum() > 1e-3
+
+
 def test_frustum_culling_is_conservative() -> None:
     rng = np.random.default_rng(3)
     k = CameraIntrinsics.from_fov(80, 60, 90.0)
