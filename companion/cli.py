@@ -125,6 +125,8 @@ def cmd_perf(args: argparse.Namespace) -> int:
             agent=args.agent,
             observer=args.observer,
             progress=_progress,
+            scaling=args.scaling,
+            executor=args.executor,
         )
     else:
         from sim.autopilot.perf import measure_realtime_factor
@@ -505,6 +507,17 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _worker_counts(text: str) -> tuple[int, ...]:
+    """``1,2,4`` -> (1, 2, 4): increasing positive worker counts."""
+    try:
+        counts = tuple(int(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        counts = ()
+    if not counts or min(counts) < 1 or list(counts) != sorted(set(counts)):
+        raise argparse.ArgumentTypeError(f"{text!r}: give increasing worker counts, e.g. 1,2,4")
+    return counts
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="aerobelief", description=__doc__)
     p.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
@@ -556,6 +569,18 @@ def build_parser() -> argparse.ArgumentParser:
         "--workers", type=bounded(int, 1), default=2, help="perf bench: processes of the pooled run"
     )
     perf.add_argument("--split", choices=["dev", "test"], default="dev", help="perf bench: episode split")
+    perf.add_argument(
+        "--scaling",
+        type=_worker_counts,
+        default=(),
+        help="perf bench: also time the run with each of these worker counts, e.g. 1,2,4",
+    )
+    perf.add_argument(
+        "--executor",
+        choices=["process", "ray"],
+        default="process",
+        help="perf bench --scaling: process pool or a local Ray instance",
+    )
     perf.add_argument("--agent", default="aerobelief", help="perf bench: agent")
     perf.add_argument("--observer", default="vlm-realistic", help="perf bench: simulated observer profile")
     perf.set_defaults(func=cmd_perf)

@@ -11,7 +11,9 @@ inside the decision thread, with the agent's own ``timings_ms``), and the vehicl
 loop and the supervisor. cProfile in the main thread would see only the loop waiting on the threads.
 
 Part B times ``run_bench``, the code path of ``aerobelief bench --workers K``, on the same episodes
-into a temporary folder, and checks that its records are the ones Part A produced.
+into a temporary folder, and checks that its records are the ones Part A produced. Part C (with
+``scaling``) does the same for each worker count of a list, on the process pool or a local Ray
+instance (``aerobelief bench --executor ray``), and reports the efficiency of each added worker.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import os
 import statistics
 import tempfile
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -259,10 +261,15 @@ def perf_bench(
     observer: str = "vlm-realistic",
     progress: Callable[[str], None] | None = None,
     mission: MissionConfig | None = None,
+    scaling: Sequence[int] = (),
+    executor: str = "process",
 ) -> dict[str, Any]:
-    """Episodes/s in one process with the per-part step breakdown (Part A), and episodes/s of
-    ``run_bench`` with ``workers`` processes (Part B); see the module's docstring. ``mission``
-    defaults to the one ``aerobelief bench`` runs without ``--mission`` or model options."""
+    """Episodes/s in one process with the per-part step breakdown (Part A), episodes/s of
+    ``run_bench`` with ``workers`` processes (Part B) and, for each count in ``scaling``, with that
+    many workers of ``executor`` ("process" or "ray", Part C); see the module's docstring.
+    ``mission`` defaults to the one ``aerobelief bench`` runs without ``--mission`` or model options."""
+    if executor not in ("process", "ray"):
+        raise ValueError(f"perf bench: unknown executor {executor!r} (process or ray)")
     from sim.bench.checks import check_agents
     from sim.bench.episodes import generate_episodes
     from sim.bench.runner import episode_path, run_bench, simulate_episode, to_json
@@ -317,32 +324,68 @@ def perf_bench(
         "render_backend": timers.render_backend,
     }
 
+    def timed_run(k: int, factory: Callable[[int], Any] | None) -> dict[str, Any]:
+        """``run_bench`` with ``k`` workers into a temporary folder, its records checked."""
+        with tempfile.TemporaryDirectory(prefix="aerobelief-perf-bench-") as tmp:
+            out = Path(tmp)
+            t0 = time.perf_counter()
+            run_bench(
+                [agent],
+                eps,
+                out,
+                mission,
+                workers=k,
+                observer=observer,
+                executor_factory=factory,
+                progress=False,
+            )
+            wall_s = time.perf_counter() - t0
+            same = all(
+                episode_path(out, agent, ep_id).read_text(encoding="utf-8") == text
+                for ep_id, text in texts.items()
+            )
+        return {
+            "workers": k,
+            "episodes_per_s": round(len(eps) / wall_s, 4),
+            "wall_s": round(wall_s, 3),
+            "records_identical": same,
+        }
+
     say(f"perf bench: run_bench, {len(eps)} episodes with {workers} worker(s)")
-    with tempfile.TemporaryDirectory(prefix="aerobelief-perf-bench-") as tmp:
-        out = Path(tmp)
-        t0 = time.perf_counter()
-        run_bench([agent], eps, out, mission, workers=workers, observer=observer, progress=False)
-        pooled_s = time.perf_counter() - t0
-        same = all(
-            episode_path(out, agent, ep_id).read_text(encoding="utf-8") == text
-            for ep_id, text in texts.items()
-        )
-    pooled_eps = len(eps) / pooled_s
-    return {
+    pooled = timed_run(workers, None)
+    pooled["efficiency"] = round(pooled["episodes_per_s"] / (workers * one_eps), 4)
+    del pooled["workers"]
+    result: dict[str, Any] = {
         "episodes": len(eps),
         "workers": workers,
         "agent": agent,
         "observer": observer,
         "split": split,
         "one_process": one_process,
-        "pooled": {
-            "episodes_per_s": round(pooled_eps, 4),
-            "wall_s": round(pooled_s, 3),
-            "efficiency": round(pooled_eps / (workers * one_eps), 4),
-            "records_identical": same,
-        },
-        "machine": {
-            "cpus": os.cpu_count(),
-            "usable_cpus": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
-        },
+        "pooled": pooled,
     }
+    if scaling:
+        factory = None
+        if executor == "ray":
+            from sim.bench.ray_executor import ray_executor_factory
+
+            factory = ray_executor_factory(None)
+        runs = []
+        for k in scaling:
+            say(f"perf bench: scaling, {len(eps)} episodes with {k} {executor} worker(s)")
+            runs.append(timed_run(k, factory))
+        base = runs[0]["episodes_per_s"] / runs[0]["workers"]
+        for prev, run in zip([None, *runs[:-1]], runs, strict=True):
+            # Episodes/s per worker against the first count's, and what each added worker brought.
+            run["efficiency"] = round(run["episodes_per_s"] / (run["workers"] * base), 4)
+            if prev is not None:
+                added = run["workers"] - prev["workers"]
+                run["gain_per_added_worker"] = round(
+                    (run["episodes_per_s"] - prev["episodes_per_s"]) / (added * base), 4
+                )
+        result["scaling"] = {"executor": executor, "runs": runs}
+    result["machine"] = {
+        "cpus": os.cpu_count(),
+        "usable_cpus": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
+    }
+    return result

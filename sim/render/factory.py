@@ -124,7 +124,7 @@ def benchmark_render(
     seconds: float = 2.0,
     config: RenderConfig | None = None,
     passes: Sequence[str] = PASSES,
-) -> dict[str, dict[str, Any]]:
+) -> dict[str, Any]:
     """Four-view sets per second per backend, size and pass (``PASSES``; RGB, when rendered, at the
     depth's size).
 
@@ -135,7 +135,7 @@ def benchmark_render(
     unknown = set(passes) - set(PASSES)
     if unknown:
         raise ValueError(f"unknown render passes {sorted(unknown)}; allowed: {', '.join(PASSES)}")
-    results: dict[str, dict[str, Any]] = {}
+    results: dict[str, Any] = {}
     poses = benchmark_poses(scene)
     for backend in backends:
         per_size: dict[str, Any] = {}

@@ -52,7 +52,7 @@ def test_step_timers_see_every_decision_and_leave_the_record_as_it_was() -> None
 
 
 def test_perf_bench_breakdown_and_pooled_throughput() -> None:
-    res = perf_bench(episodes=2, workers=2, mission=MISSION)
+    res = perf_bench(episodes=2, workers=2, mission=MISSION, scaling=(1, 2))
     assert (res["episodes"], res["workers"], res["agent"], res["observer"]) == (
         2,
         2,
@@ -62,12 +62,21 @@ def test_perf_bench_breakdown_and_pooled_throughput() -> None:
     _check_breakdown(res["one_process"])
     assert res["pooled"]["episodes_per_s"] > 0 and res["pooled"]["efficiency"] > 0
     assert res["pooled"]["records_identical"] is True
+    scaling = res["scaling"]
+    assert scaling["executor"] == "process" and [r["workers"] for r in scaling["runs"]] == [1, 2]
+    one, two = scaling["runs"]
+    assert one["efficiency"] == 1.0 and "gain_per_added_worker" not in one
+    assert two["gain_per_added_worker"] == pytest.approx(2 * two["efficiency"] - 1.0, abs=2e-4)
+    assert all(r["records_identical"] is True and r["episodes_per_s"] > 0 for r in scaling["runs"])
     assert res["machine"]["cpus"] >= 1
     json.dumps(res, allow_nan=False)
 
 
 @pytest.mark.slow
 def test_perf_bench_command_prints_json(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        main(["perf", "bench", "--scaling", "2,1"])
+    assert "increasing worker counts" in capsys.readouterr().err
     assert main(["perf", "bench", "--episodes", "2", "--workers", "2", "--json"]) == 0
     captured = capsys.readouterr()
     res = json.loads(captured.out)
