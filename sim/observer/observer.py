@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import zlib
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -48,6 +48,7 @@ from sim.observer.realism import (
     realistic_cue,
     viewpoint_cell,
 )
+from sim.observer.runs import IdRuns
 from sim.observer.visibility import (
     SurfaceSamples,
     apparent_size_deg,
@@ -106,8 +107,11 @@ class _Seen:
     """What one frame shows, from its instance ids."""
 
     ids: npt.NDArray[np.int32]
+    runs: IdRuns
     object_ids: npt.NDArray[np.int64]
     """Objects with visible pixels (terrain and sky excluded), most pixels first."""
+    index: dict[int, int]
+    """Position of each visible object in ``object_ids``."""
     pixels: npt.NDArray[np.int64]
     size_deg: npt.NDArray[np.float64]
     """Apparent size of each visible object."""
@@ -172,6 +176,17 @@ class SimulatedObserver:
                 self._spec, target, self._objects[target_object_id], real.cue_text, real.attributes, seed
             )
         self._latent = LatentStates(seed)
+        # Realistic profiles: the claim probability of each kind of claimable object, relative to recall.
+        self._claim_rate: dict[_Kind, float] = (
+            {}
+            if real is None
+            else {
+                _Kind.TARGET: 1.0,
+                _Kind.CATEGORY_MATE: real.lookalikes.category_mate_probability,
+                _Kind.CONFUSER: real.lookalikes.confuser_probability,
+                _Kind.LOOKALIKE: real.lookalikes.shape_colour_probability,
+            }
+        )
         self._contrast: dict[int, float] = {}
 
         max_id = max(self._objects, default=TERRAIN_OBJECT_ID)
@@ -184,8 +199,10 @@ class SimulatedObserver:
             self._centers[oid] = ext.center_ned
             self._radii[oid] = ext.radius_m
             self._category[oid] = obj.category
+        # Per-object flags indexed by object id: a view filters its visible objects with one
+        # lookup instead of a Python loop over them.
         confuser_categories = set(self._spec.confusers)
-        self._confuser_ids = frozenset(
+        self._is_confuser = self._flags(
             oid
             for oid, obj in self._objects.items()
             if oid != target_object_id
@@ -194,10 +211,11 @@ class SimulatedObserver:
                 or (profile.confusers.same_category and obj.category == self._spec.key)
             )
         )
-        self._target_category_ids = frozenset(
+        self._of_target_category = self._flags(
             oid for oid, obj in self._objects.items() if obj.category == self._spec.key
         )
         self._kinds = self._claimable_kinds()
+        self._is_claimable = self._flags(self._kinds)
         self._supportive = frozenset(self._spec.supportive_contexts)
         self._samples: dict[int, SurfaceSamples] = {}
         self._calls: dict[str, int] = {}
@@ -240,16 +258,11 @@ class SimulatedObserver:
         u = rng.random(len(_Draw))
         noise = float(rng.standard_normal())
 
-        hits = np.flatnonzero(seen.object_ids == self._target_id)
-        target_idx = int(hits[0]) if hits.size else None
+        target_idx = seen.index.get(self._target_id)
         target_fraction = 0.0 if target_idx is None else self.visible_fraction(frame, self._target_id)
         if self._profile.realism is None:
-            claim = (
-                None
-                if target_idx is None
-                else self._target_claim(frame, seen, target_idx, target_fraction, u)
-            )
-            claim = claim or self._confuser_claim(frame, seen, u)
+            claim = None if target_idx is None else self._target_claim(seen, target_idx, target_fraction, u)
+            claim = claim or self._confuser_claim(seen, u)
         else:
             claim = self._realistic_claim(frame, seen, target_fraction, u, rng)
         claim = claim or self._hallucination(frame, seen, u)
@@ -258,7 +271,7 @@ class SimulatedObserver:
         scene_categories = self._scene_categories(seen, listed)
         supportive_named = self._supportive.intersection(scene_categories)
         if claim is None and supportive_named:
-            claim = self._weak_claim(frame, seen, listed, u)
+            claim = self._weak_claim(seen, listed, u)
 
         similarity = self._similarity(seen, target_idx, target_fraction, bool(supportive_named), noise)
         visible_objects = tuple(dict.fromkeys(self._category[oid] for oid in listed))
@@ -309,6 +322,12 @@ class SimulatedObserver:
 
     # ---- internals ------------------------------------------------------------------------------
 
+    def _flags(self, object_ids: Iterable[int]) -> BoolArray:
+        """A flag per object id (indexable by any id of the scene), set for ``object_ids``."""
+        flags = np.zeros(self._radii.size, dtype=bool)
+        flags[list(object_ids)] = True
+        return flags
+
     def _check_target(self, target: TargetSpec) -> None:
         if target.name != self._target.name:
             raise ValueError(f"this observer was built for target {self._target.name!r}, got {target.name!r}")
@@ -331,7 +350,8 @@ class SimulatedObserver:
             raise ValueError(
                 f"frame {frame.name!r}: instance ids {ids.shape} and depth {frame.depth_m.shape} differ"
             )
-        counts = np.bincount(ids.ravel(), minlength=self._n_ids)
+        runs = IdRuns.of(ids)
+        counts = runs.counts(self._n_ids)
         if counts.size > self._n_ids:
             raise ValueError(f"frame {frame.name!r} shows instance ids of objects that are not in the scene")
         per_object = counts.reshape(-1, PARTS_PER_OBJECT).sum(axis=1)
@@ -348,19 +368,18 @@ class SimulatedObserver:
         min_px = (self._profile.listing.min_visible_deg * k.width / hfov_deg) ** 2
         names = self._scene.terrain.surface_names
         base = TERRAIN_OBJECT_ID * PARTS_PER_OBJECT
-        terrain = counts[base : base + min(len(names), PARTS_PER_OBJECT)]
-        surfaces = tuple(
-            (int(i), names[i])
-            for i in np.argsort(-terrain, kind="stable")
-            if terrain[i] > 0 and terrain[i] >= min_px
-        )
+        terrain = counts[base : base + min(len(names), PARTS_PER_OBJECT)].tolist()
+        # Python's sort is stable: most pixels first, ties in part order.
+        by_pixels = sorted(range(len(terrain)), key=lambda i: -terrain[i])
         return _Seen(
             ids=ids,
+            runs=runs,
             object_ids=visible,
+            index={oid: i for i, oid in enumerate(visible.tolist())},
             pixels=pixels,
             size_deg=apparent_size_deg(self._radii[visible], range_m),
             range_m=range_m,
-            surfaces=surfaces,
+            surfaces=tuple((i, names[i]) for i in by_pixels if terrain[i] > 0 and terrain[i] >= min_px),
             non_sky=bool(counts[SKY_ID] < ids.size),
             min_listed_px=min_px,
             hfov_deg=hfov_deg,
@@ -396,7 +415,7 @@ class SimulatedObserver:
         return band
 
     def _target_claim(
-        self, frame: CameraFrame, seen: _Seen, idx: int, fraction: float, u: npt.NDArray[np.float64]
+        self, seen: _Seen, idx: int, fraction: float, u: npt.NDArray[np.float64]
     ) -> _Claim | None:
         det = self._profile.detection
         size = float(seen.size_deg[idx])
@@ -408,7 +427,7 @@ class SimulatedObserver:
             if fraction < comp.below_visible_fraction and u[_Draw.ROLE] < comp.probability
             else SemanticRole.CANONICAL_TARGET
         )
-        point, box = self._point_and_box(frame, self._object_mask(seen.ids, self._target_id), u)
+        point, box = self._point_and_box(seen, self._object_ids(self._target_id), u)
         return _Claim(
             match=MatchType.EXACT if u[_Draw.SPLIT] < det.exact_share else MatchType.STRONG_SEMANTIC,
             confidence=self._uniform(det.confidence, u[_Draw.CONFIDENCE]),
@@ -424,18 +443,18 @@ class SimulatedObserver:
             ),
         )
 
-    def _confuser_claim(self, frame: CameraFrame, seen: _Seen, u: npt.NDArray[np.float64]) -> _Claim | None:
+    def _confuser_claim(self, seen: _Seen, u: npt.NDArray[np.float64]) -> _Claim | None:
         prof = self._profile.confusers
         best, best_size = -1, -1.0
-        for i, oid in enumerate(seen.object_ids):
+        for i in np.flatnonzero(self._is_confuser[seen.object_ids]).tolist():
             size = float(seen.size_deg[i])
-            if int(oid) in self._confuser_ids and size >= prof.min_size_deg and size > best_size:
+            if size >= prof.min_size_deg and size > best_size:
                 best, best_size = i, size
         draw = u[_Draw.CONFUSER]
         if best < 0 or draw >= prof.exact_probability + prof.strong_probability:
             return None
         oid = int(seen.object_ids[best])
-        point, box = self._point_and_box(frame, self._object_mask(seen.ids, oid), u)
+        point, box = self._point_and_box(seen, self._object_ids(oid), u)
         return _Claim(
             match=MatchType.EXACT if draw < prof.exact_probability else MatchType.STRONG_SEMANTIC,
             confidence=self._uniform(prof.confidence, u[_Draw.CONFIDENCE]),
@@ -523,22 +542,14 @@ class SimulatedObserver:
         normals = rng.standard_normal(6)
         cam = frame.tf_camera_to_world[:3, 3]
         scale = real.recall.image_width_px / seen.ids.shape[1]
-        rate = {
-            _Kind.TARGET: 1.0,
-            _Kind.CATEGORY_MATE: real.lookalikes.category_mate_probability,
-            _Kind.CONFUSER: real.lookalikes.confuser_probability,
-            _Kind.LOOKALIKE: real.lookalikes.shape_colour_probability,
-        }
         resolved: list[tuple[float, int, _Kind, npt.NDArray[np.float64]]] = []
-        for i, raw in enumerate(seen.object_ids):
-            oid = int(raw)
-            kind = self._kinds.get(oid)
-            if kind is None:
-                continue
+        for i in np.flatnonzero(self._is_claimable[seen.object_ids]).tolist():
+            oid = int(seen.object_ids[i])
+            kind = self._kinds[oid]
             if kind is _Kind.TARGET and target_fraction < self._profile.detection.min_visible_fraction:
                 continue
             size_px = math.sqrt(float(seen.pixels[i])) * scale
-            p = real.recall.probability(size_px, self.object_contrast(oid)) * rate[kind]
+            p = real.recall.probability(size_px, self.object_contrast(oid)) * self._claim_rate[kind]
             cell = viewpoint_cell(cam, self._centers[oid], real.latent)
             j = judgements(self._latent.state(oid, cell), fresh[i], mixes[i], real.latent.persistence)
             if j[Slot.RECOGNISE] < p:
@@ -573,7 +584,7 @@ class SimulatedObserver:
             if fraction < comp.below_visible_fraction and extra[_Extra.ROLE] < comp.probability
             else SemanticRole.CANONICAL_TARGET
         )
-        point, box = self._realistic_localisation(frame, seen, oid, extra[_Extra.NEIGHBOUR], normals, u)
+        point, box = self._realistic_localisation(seen, oid, extra[_Extra.NEIGHBOUR], normals, u)
         return _Claim(
             match=MatchType.EXACT if exact else MatchType.STRONG_SEMANTIC,
             confidence=confidence,
@@ -604,7 +615,6 @@ class SimulatedObserver:
 
     def _realistic_localisation(
         self,
-        frame: CameraFrame,
         seen: _Seen,
         object_id: int,
         neighbour_draw: float,
@@ -620,7 +630,7 @@ class SimulatedObserver:
         if neighbour_draw < loc.neighbour_probability and len(seen.object_ids) > 1:
             near = neighbour(self._centroids(seen), object_id, loc.neighbour_radius)
             located = object_id if near is None else near
-        point, box = self._point_and_box(frame, self._object_mask(seen.ids, located), u)
+        point, box = self._point_and_box(seen, self._object_ids(located), u)
         return perturbed_box_and_point(box, point, real.recall.image_width_px, loc, normals)
 
     @staticmethod
@@ -664,12 +674,10 @@ class SimulatedObserver:
 
     def _listed(self, seen: _Seen, claim: _Claim | None) -> tuple[int, ...]:
         """Visible objects the model names: big enough, and not of the target's category nor claimed."""
-        claimed = claim.object_id if claim is not None else None
-        return tuple(
-            int(oid)
-            for oid, px in zip(seen.object_ids, seen.pixels, strict=True)
-            if px >= seen.min_listed_px and oid != claimed and int(oid) not in self._target_category_ids
-        )
+        named = (seen.pixels >= seen.min_listed_px) & ~self._of_target_category[seen.object_ids]
+        if claim is not None and claim.object_id is not None:
+            named &= seen.object_ids != claim.object_id
+        return tuple(seen.object_ids[named].tolist())
 
     def _scene_categories(self, seen: _Seen, listed: tuple[int, ...]) -> tuple[str, ...]:
         if not seen.non_sky:
@@ -677,30 +685,28 @@ class SimulatedObserver:
         names = [self._scene.kind, *(name for _, name in seen.surfaces), *(self._category[o] for o in listed)]
         return tuple(dict.fromkeys(names))
 
-    def _weak_claim(
-        self, frame: CameraFrame, seen: _Seen, listed: tuple[int, ...], u: npt.NDArray[np.float64]
-    ) -> _Claim | None:
+    def _weak_claim(self, seen: _Seen, listed: tuple[int, ...], u: npt.NDArray[np.float64]) -> _Claim | None:
         prof = self._profile.context
         if u[_Draw.WEAK] >= prof.weak_probability:
             return None
         confidence = self._uniform(prof.confidence, u[_Draw.CONFIDENCE])
         for oid in listed:
             if self._category[oid] in self._supportive:
-                idx = int(np.flatnonzero(seen.object_ids == oid)[0])
+                idx = seen.index[oid]
                 size_class = self._size_class_of(self._category[oid])
                 band = (
                     DistanceBand.UNKNOWN
                     if size_class is None
                     else self._band(float(seen.size_deg[idx]), float(seen.range_m[idx]), size_class)
                 )
-                point, box = self._point_and_box(frame, self._object_mask(seen.ids, oid), u)
+                point, box = self._point_and_box(seen, self._object_ids(oid), u)
                 return _Claim(
                     MatchType.WEAK_CONTEXTUAL, confidence, band, SemanticRole.ADJACENT_OBJECT, point, box, oid
                 )
         for part, name in seen.surfaces:
             if name in self._supportive:
-                mask = seen.ids == TERRAIN_OBJECT_ID * PARTS_PER_OBJECT + part
-                point, box = self._point_and_box(frame, mask, u)
+                surface_id = TERRAIN_OBJECT_ID * PARTS_PER_OBJECT + part
+                point, box = self._point_and_box(seen, range(surface_id, surface_id + 1), u)
                 return _Claim(
                     MatchType.WEAK_CONTEXTUAL,
                     confidence,
@@ -718,23 +724,20 @@ class SimulatedObserver:
         return self._profile.band.scenery_size_class.get(category)
 
     @staticmethod
-    def _object_mask(ids: npt.NDArray[np.int32], object_id: int) -> BoolArray:
-        lo = object_id * PARTS_PER_OBJECT
-        return (ids >= lo) & (ids < lo + PARTS_PER_OBJECT)
+    def _object_ids(object_id: int) -> range:
+        """The instance ids of the object's parts."""
+        return range(object_id * PARTS_PER_OBJECT, (object_id + 1) * PARTS_PER_OBJECT)
 
     def _point_and_box(
-        self, frame: CameraFrame, mask: BoolArray, u: npt.NDArray[np.float64]
+        self, seen: _Seen, ids: range, u: npt.NDArray[np.float64]
     ) -> tuple[tuple[float, float], tuple[float, float, float, float]]:
-        """The pixel of ``mask`` nearest its centroid (with jitter) and the bounding box of ``mask``."""
-        rows = np.flatnonzero(mask.any(axis=1))
-        cols = np.flatnonzero(mask.any(axis=0))
-        r0, r1, c0, c1 = int(rows[0]), int(rows[-1]), int(cols[0]), int(cols[-1])
-        rr, cc = np.nonzero(mask[r0 : r1 + 1, c0 : c1 + 1])
-        i = int(np.argmin((rr - rr.mean()) ** 2 + (cc - cc.mean()) ** 2))
+        """The pixel showing ``ids`` nearest their centroid (with jitter) and the bounding box of them."""
+        region = seen.runs.region(ids.start, ids.stop)
+        (near_r, near_c), (r0, r1), (c0, c1) = region.nearest, region.rows, region.cols
         jitter = self._profile.pointing.jitter_px
-        height, width = mask.shape
-        row = min(max(int(rr[i]) + r0 + int(u[_Draw.JITTER_ROW] * (2 * jitter + 1)) - jitter, 0), height - 1)
-        col = min(max(int(cc[i]) + c0 + int(u[_Draw.JITTER_COL] * (2 * jitter + 1)) - jitter, 0), width - 1)
+        height, width = seen.ids.shape
+        row = min(max(near_r + int(u[_Draw.JITTER_ROW] * (2 * jitter + 1)) - jitter, 0), height - 1)
+        col = min(max(near_c + int(u[_Draw.JITTER_COL] * (2 * jitter + 1)) - jitter, 0), width - 1)
         point = ((col + 0.5) / width, (row + 0.5) / height)
         box = (c0 / width, r0 / height, (c1 + 1) / width, (r1 + 1) / height)
         return point, box
@@ -766,9 +769,6 @@ class SimulatedObserver:
         if target_idx is not None:
             size = float(seen.size_deg[target_idx])
             signal = max(signal, prof.target_gain * min(1.0, size / prof.saturation_deg) * target_fraction)
-        for i, oid in enumerate(seen.object_ids):
-            if int(oid) in self._confuser_ids:
-                signal = max(
-                    signal, prof.confuser_level * min(1.0, float(seen.size_deg[i]) / prof.saturation_deg)
-                )
+        for size in seen.size_deg[self._is_confuser[seen.object_ids]].tolist():
+            signal = max(signal, prof.confuser_level * min(1.0, size / prof.saturation_deg))
         return float(min(1.0, max(0.0, prof.base + signal + prof.noise_sd * noise)))
