@@ -181,7 +181,7 @@ class AeroBeliefAgent:
         blocked = frozenset(a for a, why in feasibility.items() if why is not None)
         guidance = None
         if abl.regional_guidance:
-            guidance = self.guidance.step(inp.pose, self.coverage, self.fence.contains, blocked)
+            guidance = self.guidance.step(inp.pose, self.coverage, self.fence, blocked)
         t3 = time.perf_counter()
         ctx = PlannerContext(
             target=self.target,

@@ -17,6 +17,7 @@ import numpy.typing as npt
 from companion.types import CameraFrame, CameraIntrinsics, Pose
 
 FloatArray = npt.NDArray[np.float64]
+_FLOAT64 = np.finfo(np.float64)
 
 
 @dataclass(frozen=True, slots=True)
@@ -119,6 +120,42 @@ def centre_patch_below(
     return depth_m[window].astype(np.float64), unit_rays(intrinsics)[window] @ down_optical
 
 
+_WORLD_RAYS_CACHE_BYTES = 32 << 20
+"""Memory for rotated ray grids: gimbal-stabilised cameras turned in fixed yaw steps repeat their
+rotations (24 headings x 4 cameras at the strides of the shield and the footprints take about 17 MiB)."""
+_world_rays: dict[tuple[CameraIntrinsics, int, bytes], FloatArray] = {}
+
+
+def world_rays(frame: CameraFrame, stride: int = 1) -> FloatArray:
+    """World-frame unit ray of every ``stride``-th depth pixel, coordinates first: shape (3, H', W').
+
+    Cached per intrinsics, stride and camera rotation; the product is the one computed before the
+    cache existed, so a hit returns the same bits.
+    """
+    rot = frame.tf_camera_to_world[:3, :3]
+    key = (frame.depth_intrinsics, stride, rot.tobytes())
+    rays = _world_rays.get(key)
+    if rays is None:
+        # Coordinates first: numpy is slow on a trailing axis of length 3.
+        rays = np.ascontiguousarray(
+            np.moveaxis(unit_rays(frame.depth_intrinsics)[::stride, ::stride] @ rot.T, -1, 0)
+        )
+        rays.setflags(write=False)
+        _world_rays[key] = rays
+        while sum(r.nbytes for r in _world_rays.values()) > _WORLD_RAYS_CACHE_BYTES:
+            del _world_rays[next(iter(_world_rays))]  # oldest first: dicts keep insertion order
+    return rays
+
+
+def _strided_depth(
+    frame: CameraFrame, stride: int, max_range_m: float | None
+) -> tuple[FloatArray, npt.NDArray[np.bool_], float]:
+    """(strided depth as float64, hit, clip range) shared by the point builders below."""
+    depth = frame.depth_m[::stride, ::stride].astype(np.float64)
+    clip = frame.max_range_m if max_range_m is None else min(max_range_m, frame.max_range_m)
+    return depth, depth < min(clip, frame.max_range_m) - 1e-3, clip
+
+
 def depth_to_world_points(
     frame: CameraFrame, stride: int = 1, max_range_m: float | None = None
 ) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
@@ -129,15 +166,27 @@ def depth_to_world_points(
     without trusted depth (NaN) are not hits either, and their points lie at the camera: nothing is
     known to have been seen along their rays (and no NaN reaches the grids built from the points).
     """
-    rays = unit_rays(frame.depth_intrinsics)[::stride, ::stride]
-    depth = frame.depth_m[::stride, ::stride].astype(np.float64)
-    clip = frame.max_range_m if max_range_m is None else min(max_range_m, frame.max_range_m)
-    hit = depth < min(clip, frame.max_range_m) - 1e-3
-    rot = frame.tf_camera_to_world[:3, :3]
+    depth, hit, clip = _strided_depth(frame, stride, max_range_m)
     origin = frame.tf_camera_to_world[:3, 3]
-    reach = np.nan_to_num(np.minimum(depth, clip), nan=0.0)
-    points = origin + reach[..., None] * (rays @ rot.T)
+    reach = np.minimum(depth, clip)
+    # np.nan_to_num(reach, nan=0.0) without its per-call overhead: NaN -> 0, +-inf -> the largest
+    # finite magnitudes (finite values pass both bounds unchanged).
+    np.maximum(reach, _FLOAT64.min, out=reach)
+    np.minimum(reach, _FLOAT64.max, out=reach)
+    np.copyto(reach, 0.0, where=np.isnan(reach))
+    rays = world_rays(frame, stride)
+    points = np.stack([origin[i] + reach * rays[i] for i in range(3)], axis=-1)
     return points, hit
+
+
+def depth_hit_points(frame: CameraFrame, stride: int = 1, max_range_m: float | None = None) -> FloatArray:
+    """World NED points of the hits of ``depth_to_world_points`` only, coordinates first: (3, N), the
+    same values as ``points[hit]`` without building the points that are not hits."""
+    depth, hit, _ = _strided_depth(frame, stride, max_range_m)
+    origin = frame.tf_camera_to_world[:3, 3]
+    rays = world_rays(frame, stride)
+    reach = depth[hit]
+    return np.stack([origin[i] + reach * rays[i][hit] for i in range(3)])
 
 
 def world_to_pixel(
@@ -203,6 +252,22 @@ class GridMap:
         i = np.floor((np.asarray(north_m, dtype=np.float64) - self.origin_north_m) / self.resolution_m)
         j = np.floor((np.asarray(east_m, dtype=np.float64) - self.origin_east_m) / self.resolution_m)
         return i.astype(np.int64), j.astype(np.int64)
+
+    def window(
+        self, north_min_m: float, north_max_m: float, east_min_m: float, east_max_m: float
+    ) -> tuple[slice, slice] | None:
+        """Rows and columns of the cells under a world box, clipped to the grid; None if none is.
+
+        ``world_to_cell`` of the corners in plain floats (the same IEEE operations, without numpy's
+        per-call cost: windows are asked for several times per view)."""
+        res = self.resolution_m
+        i0 = max(math.floor((north_min_m - self.origin_north_m) / res), 0)
+        i1 = min(math.floor((north_max_m - self.origin_north_m) / res) + 1, self.rows)
+        j0 = max(math.floor((east_min_m - self.origin_east_m) / res), 0)
+        j1 = min(math.floor((east_max_m - self.origin_east_m) / res) + 1, self.cols)
+        if i0 >= i1 or j0 >= j1:
+            return None
+        return slice(i0, i1), slice(j0, j1)
 
     def cell_to_world(self, i: npt.ArrayLike, j: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Cell indices -> world (north, east) of the cell centres."""

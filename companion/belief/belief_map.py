@@ -204,12 +204,18 @@ class BeliefMap(GridMap):
         (max over views, like the positive contributions). Returns the number of cells lowered."""
         if not kernels:
             return 0
+        # Only the kernels' bounding window changes: elsewhere Phi is 0 and the factor exactly 1.
+        window = (
+            slice(min(k.rows.start for k in kernels), max(k.rows.stop for k in kernels)),
+            slice(min(k.cols.start for k in kernels), max(k.cols.stop for k in kernels)),
+        )
         phi = self._attenuation
         for k in kernels:
             np.maximum(phi[k.rows, k.cols], k.phi, out=phi[k.rows, k.cols])
-        lowered = int(np.count_nonzero((phi > 0.0) & (self.intuition > 0.0)))
-        self.intuition *= np.float32(1.0) - np.float32(self.config.negative_attenuation) * phi
-        phi.fill(0.0)
+        phi_w, intuition_w = phi[window], self.intuition[window]
+        lowered = int(np.count_nonzero((phi_w > 0.0) & (intuition_w > 0.0)))
+        intuition_w *= np.float32(1.0) - np.float32(self.config.negative_attenuation) * phi_w
+        phi_w.fill(0.0)
         return lowered
 
     def _write(
@@ -227,7 +233,8 @@ class BeliefMap(GridMap):
         if scale <= 0.0:
             return False
         delta = np.minimum(kernel.phi * np.float32(scale), np.float32(min(delta_cap, cap)))
-        delta[delta < self.config.min_contribution] = 0.0
+        # Contributions below the minimum are dropped (copyto: faster than a masked assignment).
+        np.copyto(delta, np.float32(0.0), where=delta < self.config.min_contribution)
         positive = delta > 0.0
         if not positive.any():
             return False

@@ -267,6 +267,8 @@ class ViewProjector:
         self.grid = grid
         self.config = config
         self.bands = bands
+        # Band extents by band: DistanceBands.extent builds a dict per call, and kernels ask often.
+        self._extent = {band: bands.extent(band) for band in DistanceBand}
         self._footprint_cos = math.cos(math.radians(90.0 - config.footprint_min_pitch_deg))
         self._support = config.kernel_support_sigmas
         centers_n, centers_e = grid.cell_centers()
@@ -295,7 +297,7 @@ class ViewProjector:
     # ---- shared terms ---------------------------------------------------------------------------
 
     def _band_weight(self, range_m: npt.ArrayLike, band: DistanceBand) -> F32:
-        lo, hi = self.bands.extent(band)
+        lo, hi = self._band_extent(band)
         range_m = np.asarray(range_m, dtype=np.float32)
         outside = np.maximum(lo - range_m, range_m - hi)
         weight = np.clip(np.float32(1.0) - outside / np.float32(self.config.band_soft_edge_m), 0.0, 1.0)
@@ -303,8 +305,12 @@ class ViewProjector:
             weight = weight * np.float32(self.config.unknown_band_weight)
         return weight.astype(np.float32, copy=False)
 
+    def _band_extent(self, band: DistanceBand) -> tuple[float, float]:
+        extent = self._extent.get(band)
+        return self.bands.extent(band) if extent is None else extent
+
     def _band_support(self, band: DistanceBand) -> tuple[float, float]:
-        lo, hi = self.bands.extent(band)
+        lo, hi = self._band_extent(band)
         return max(lo - self.config.band_soft_edge_m, 0.0), hi + self.config.band_soft_edge_m
 
     def _range_sigma_m(self, range_m: float) -> float:
@@ -356,12 +362,7 @@ class ViewProjector:
         angles += [q * quarter for q in range(first, last + 1)]
         north = [view.north_m + r * math.cos(a) for a in angles for r in (r0, r1)]
         east = [view.east_m + r * math.sin(a) for a in angles for r in (r0, r1)]
-        (i0, i1), (j0, j1) = self.grid.world_to_cell([min(north), max(north)], [min(east), max(east)])
-        i0, j0 = max(int(i0), 0), max(int(j0), 0)
-        i1, j1 = min(int(i1) + 1, self.grid.rows), min(int(j1) + 1, self.grid.cols)
-        if i0 >= i1 or j0 >= j1:
-            return None
-        return slice(i0, i1), slice(j0, j1)
+        return self.grid.window(min(north), max(north), min(east), max(east))
 
     def _horizontal_kernel(
         self, view: HorizontalView, claim: Claim, skip_if_zero: F32 | None

@@ -100,10 +100,26 @@ class DepthSamples:
 
     @staticmethod
     def of(frame: CameraFrame, config: FootprintConfig) -> DepthSamples:
-        """Sample ``frame`` on about ``config.depth_samples`` rows and columns."""
+        """Sample ``frame`` on about ``config.depth_samples`` rows and columns (cached per frame: the
+        agent's quadtree and the benchmark's metric one sample the same frames)."""
         stride = max(1, frame.depth_intrinsics.width // config.depth_samples)
+        # The cached samples hold their frame, so its id is not reused while the entry lives.
+        key = (id(frame), stride)
+        cached = _samples.get(key)
+        if cached is not None and cached.frame is frame:
+            return cached
         points, hit = depth_to_world_points(frame, stride)
-        return DepthSamples(frame, points, hit)
+        points.setflags(write=False)
+        hit.setflags(write=False)
+        if len(_samples) >= _SAMPLES_CACHE_SIZE:
+            del _samples[next(iter(_samples))]  # oldest first: dicts keep insertion order
+        samples = _samples[key] = DepthSamples(frame, points, hit)
+        return samples
+
+
+_SAMPLES_CACHE_SIZE = 8
+"""Depth samples kept: the frames of the last two view sets."""
+_samples: dict[tuple[int, int], DepthSamples] = {}
 
 
 def ground_level_down_m(samples: list[DepthSamples], config: FootprintConfig) -> float | None:
@@ -205,7 +221,32 @@ def footprints(views: ViewSet, config: FootprintConfig) -> tuple[Footprint, Foot
     """(F^d, F^h) of one view set; views missing from the set contribute nothing.
 
     Ground level comes from the downward view, or from the horizontal views when it has no return.
+    A second call with the same view set (the same frames) and an equal configuration returns the
+    same footprints: the benchmark's metric quadtree and the agent's integrate the same views.
     """
+    global _last_footprints
+    frames = tuple(views.frames.items())
+    last = _last_footprints
+    if (
+        last is not None
+        and last[1] == config
+        and len(last[0]) == len(frames)
+        and all(a == b and fa is fb for (a, fa), (b, fb) in zip(last[0], frames, strict=True))
+    ):
+        return last[2]
+    result = _footprints(views, config)
+    # The entry holds the frames themselves, so no other frame can take their ids while it lives.
+    _last_footprints = (frames, config, result)
+    return result
+
+
+_last_footprints: (
+    tuple[tuple[tuple[str, CameraFrame], ...], FootprintConfig, tuple[Footprint, Footprint]] | None
+) = None
+
+
+def _footprints(views: ViewSet, config: FootprintConfig) -> tuple[Footprint, Footprint]:
+    """``footprints`` without the cache."""
     down_frame = views.frames.get(config.downward_view)
     down = DepthSamples.of(down_frame, config) if down_frame is not None else None
     horizontal = [

@@ -19,6 +19,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import Protocol
 
 import cv2
 import numpy as np
@@ -39,6 +40,17 @@ _UAV_BIN[CENTRE, CENTRE] = True
 _UAV_BIN.setflags(write=False)
 # Fence answers are cached per world point at this precision (far below any fence tolerance).
 _FENCE_KEY_M = 1e-6
+
+
+class PointsFence(Protocol):
+    """A fence that answers many points at once (``companion.safety.geofence.Geofence``)."""
+
+    def contains_points(self, north_m: FloatArray, east_m: FloatArray) -> BoolArray: ...
+
+
+FenceTest = Callable[[float, float], bool] | PointsFence
+"""The fence of the guidance: a point test (a callable), or a fence that tests whole arrays (much
+cheaper; not callable itself)."""
 
 
 class GuidanceStatus(StrEnum):
@@ -198,7 +210,7 @@ class RegionalGuidanceModule:
         self,
         pose: Pose,
         tree: CoverageQuadtree,
-        fence_contains: Callable[[float, float], bool],
+        fence_contains: FenceTest,
         blocked_actions: frozenset[Action] = frozenset(),
     ) -> RegionalGuidance:
         """Score the bins at ``pose`` and return the committed (or instantaneous) direction."""
@@ -232,7 +244,7 @@ class RegionalGuidanceModule:
         self,
         pose: Pose,
         tree: CoverageQuadtree,
-        fence_contains: Callable[[float, float], bool],
+        fence_contains: FenceTest,
         blocked_actions: frozenset[Action],
     ) -> BinTerms:
         cfg, geo, qt = self.config.bins, self._geo, tree.config
@@ -286,18 +298,21 @@ class RegionalGuidanceModule:
             valid=valid,
         )
 
-    def _fence_lattice(self, pose: Pose, fence_contains: Callable[[float, float], bool]) -> BoolArray:
+    def _fence_lattice(self, pose: Pose, fence_contains: FenceTest) -> BoolArray:
         """Fence membership of the lattice points at ``pose``.
 
-        The fence is a scalar callable, the dearest part of a step, so answers are cached by world
-        point while the heading and the fence stay the same: a translation by a multiple of the
-        lattice spacing (bin / fence_subdivisions: 5 m by default, the UAV-ON step) moves the lattice
-        onto itself and leaves one new row or column to ask about.
+        A fence that tests arrays answers the whole lattice in one call. A scalar callable is the
+        dearest part of a step, so its answers are cached by world point while the heading and the
+        fence stay the same: a translation by a multiple of the lattice spacing (bin /
+        fence_subdivisions: 5 m by default, the UAV-ON step) moves the lattice onto itself and leaves
+        one new row or column to ask about.
         """
+        north, east = self._geo.to_world(pose, self._geo.fence_forward, self._geo.fence_right)
+        if not callable(fence_contains):  # cheaper than isinstance on a runtime-checkable protocol
+            return fence_contains.contains_points(north, east)
         if fence_contains != self._fence_fn or pose.yaw_deg != self._fence_yaw_deg:
             self._fence_cache.clear()
             self._fence_fn, self._fence_yaw_deg = fence_contains, pose.yaw_deg
-        north, east = self._geo.to_world(pose, self._geo.fence_forward, self._geo.fence_right)
         keys = zip(
             np.round(north.ravel() / _FENCE_KEY_M).astype(np.int64).tolist(),
             np.round(east.ravel() / _FENCE_KEY_M).astype(np.int64).tolist(),
@@ -330,8 +345,9 @@ class RegionalGuidanceModule:
         north, east = self._visit_grid.cell_to_world(cells[:, 0], cells[:, 1])
         rows, cols = self._geo.to_bins(pose, north, east, self.config.bins.bin_size_m)
         inside = (rows >= 0) & (rows < BINS) & (cols >= 0) & (cols < BINS)
-        load = np.zeros((BINS, BINS))
-        np.add.at(load, (rows[inside].astype(np.int64), cols[inside].astype(np.int64)), counts[inside])
+        flat = (rows[inside] * BINS + cols[inside]).astype(np.int64)
+        # Whole counts: their float sum is exact in any order, so bincount matches np.add.at.
+        load = np.bincount(flat, counts[inside], BINS * BINS).reshape(BINS, BINS)
         return np.minimum(load / self.config.bins.visit_saturation, 1.0)
 
     def _best(self, valid: BoolArray, exclude: tuple[int, int] | None = None) -> tuple[int, int] | None:

@@ -107,6 +107,8 @@ class CoverageQuadtree:
         self._j: IntArray = np.zeros(1, np.int64)
         self._cov: FloatArray = np.full(1, config.coverage_min)
         self._image: FloatArray | None = None
+        self._covered: float | None = None
+        """``covered_fraction`` of the current leaves (asked more than once per step); None after a change."""
 
     # ----------------------------------------------------------------------------------------------
     # Update (`alg:quadtree_update`)
@@ -212,8 +214,10 @@ class CoverageQuadtree:
 
     def covered_fraction(self) -> float:
         """Share of the root square's area whose coverage is at least ``covered_threshold``."""
-        area = self._leaf_area(self._depth)
-        return float(area[self._cov >= self.config.covered_threshold].sum() / self.root_area_m2)
+        if self._covered is None:
+            area = self._leaf_area(self._depth)
+            self._covered = float(area[self._cov >= self.config.covered_threshold].sum() / self.root_area_m2)
+        return self._covered
 
     def covered_fraction_in(
         self, north_min: float, north_max: float, east_min: float, east_max: float
@@ -307,18 +311,24 @@ class CoverageQuadtree:
         bounds = [b for b in (f.bounds() for f in fps) if b is not None]
         if not bounds:
             return None
-        b = np.array(bounds)
-        (r0, r1), (c0, c1) = self._raster.world_to_cell(
-            [b[:, 0].min(), b[:, 1].max()], [b[:, 2].min(), b[:, 3].max()]
+        window = self._raster.window(
+            min(b[0] for b in bounds),
+            max(b[1] for b in bounds),
+            min(b[2] for b in bounds),
+            max(b[3] for b in bounds),
         )
-        n = self._raster.rows
-        r0, c0 = max(int(r0), 0), max(int(c0), 0)
-        r1, c1 = min(int(r1) + 1, n), min(int(c1) + 1, n)
-        if r1 <= r0 or c1 <= c0:
+        if window is None:
             return None
+        rows, cols = window
         res = self._raster.resolution_m
-        grid = GridMap(self.north_min + r0 * res, self.east_min + c0 * res, res, r1 - r0, c1 - c0)
-        return grid, r0, c0
+        grid = GridMap(
+            self.north_min + rows.start * res,
+            self.east_min + cols.start * res,
+            res,
+            rows.stop - rows.start,
+            cols.stop - cols.start,
+        )
+        return grid, rows.start, cols.start
 
     def _overlap(
         self,
@@ -355,6 +365,7 @@ class CoverageQuadtree:
         self._j = self._j[index]
         self._cov = self._cov[index]
         self._image = None
+        self._covered = None
 
     def _coverage_image(self) -> FloatArray:
         """Coverage at the finest level (one value per smallest-leaf cell), rebuilt after a change."""

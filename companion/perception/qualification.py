@@ -114,8 +114,10 @@ def _contains(longer: tuple[str, ...], shorter: tuple[str, ...]) -> bool:
     return any(longer[i : i + n] == shorter for i in range(len(longer) - n + 1))
 
 
+@lru_cache(maxsize=4096)
 def phrases_match(a: str, b: str) -> bool:
-    """Tolerant phrase match: equal after normalisation, or one is a whole-word run inside the other."""
+    """Tolerant phrase match: equal after normalisation, or one is a whole-word run inside the other
+    (cached like ``normalize_phrase``: the same cue and scene phrases meet every step)."""
     na, nb = normalize_phrase(a), normalize_phrase(b)
     if not na or not nb:
         return False

@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from companion.geometry import FloatArray, depth_to_world_points, unit_rays
+from companion.geometry import FloatArray, depth_hit_points, unit_rays
 from companion.planning.config import ExecutionConfig
 from companion.safety.geofence import Geofence
 from companion.types import Action, ActionSteps, CameraFrame, Pose, ViewSet, commanded_pose
@@ -128,9 +128,9 @@ class SafetyShield:
             reach_m = self._reach_m + float(np.linalg.norm(origin - p0))
             stride = self._stride(frame, reach_m)
             if (frame.depth_m[::stride, ::stride] < reach_m).any():
-                points, hit = depth_to_world_points(frame, stride, max_range_m=reach_m)
                 # Coordinates first: numpy is slow on a trailing axis of length 3.
-                chunks.append(np.stack([points[..., i][hit] - p0[i] for i in range(3)]))
+                points = depth_hit_points(frame, stride, max_range_m=reach_m)
+                chunks.append(points - p0[:, None])
                 sources.append((name, False))
             rays = _unknown_rays(frame, stride)
             if rays.shape[1]:
@@ -151,27 +151,46 @@ class SafetyShield:
         # lies within the clearance of its height, one near a vertical path within it horizontally.
         level = disp[:, 2] == 0.0
         vertical = (disp[:, 0] == 0.0) & (disp[:, 1] == 0.0)
+        horizontal2 = q[0] * q[0] + q[1] * q[1]
+        qq_all = horizontal2 + q[2] * q[2]
         groups = (
             (level, np.abs(q[2]) < self._clearance_m),
-            (vertical, q[0] ** 2 + q[1] ** 2 < c2),
+            (vertical, horizontal2 < c2),
             (~level & ~vertical, np.ones(q.shape[1], dtype=bool)),
         )
         for cols, keep in groups:
             if not cols.any() or not keep.any():
                 continue
             idx = np.flatnonzero(keep)
-            sub, d = q[:, idx], disp[cols]
-            qq = sub[0] * sub[0] + sub[1] * sub[1] + sub[2] * sub[2]
+            d = disp[cols]
+            if idx.size == q.shape[1]:
+                sub, qq = q, qq_all
+            else:
+                # np.take: several times faster than fancy indexing on this layout.
+                sub, qq = np.take(q, idx, axis=1), np.take(qq_all, idx)
             proj = d @ sub
-            len2 = (d * d).sum(axis=1)[:, None]
-            t = np.clip(proj / len2, 0.0, 1.0)
-            dist2 = qq - 2.0 * t * proj + t * t * len2
-            # A return blocks a motion only if the motion approaches it (proj > 0).
-            blocked = (dist2 < c2) & (proj > 0.0)
+            len2 = (d * d).sum(axis=1)
             for j, col in enumerate(np.flatnonzero(cols)):
-                if not blocked[j].any():
+                # A return blocks a motion only if the motion approaches it (proj > 0): only those
+                # points are measured (elementwise the same values, the same first minimum).
+                ahead = np.flatnonzero(proj[j] > 0.0)
+                if not ahead.size:
                     continue
-                k = int(np.argmin(np.where(blocked[j], dist2[j], np.inf)))
+                p = np.take(proj[j], ahead)
+                t = p / len2[j]
+                np.clip(t, 0.0, 1.0, out=t)
+                # dist2 = qq - 2 t proj + t^2 len2, evaluated in that order, in place.
+                dist2 = 2.0 * t
+                dist2 *= p
+                np.subtract(np.take(qq, ahead), dist2, out=dist2)
+                t *= t
+                t *= len2[j]
+                dist2 += t
+                blocked = dist2 < c2
+                if not blocked.any():
+                    continue
+                nearest = int(np.argmin(np.where(blocked, dist2, np.inf)))
+                k = int(ahead[nearest])
                 view, unknown = sources[int(np.searchsorted(view_ends, idx[k], side="right"))]
                 what = (
                     "point of a ray without trusted depth (NaN is not free space)"
@@ -180,7 +199,7 @@ class SafetyShield:
                 )
                 result[actions[col]] = (
                     f"collision: {view} {what} {math.sqrt(qq[k]):.1f} m away lies "
-                    f"{math.sqrt(max(dist2[j, k], 0.0)):.2f} m from the swept path "
+                    f"{math.sqrt(max(dist2[nearest], 0.0)):.2f} m from the swept path "
                     f"(clearance {self._clearance_m:.2f} m)"
                 )
         return result
@@ -189,9 +208,10 @@ class SafetyShield:
 def _unknown_rays(frame: CameraFrame, stride: int) -> FloatArray:
     """World unit rays (3, N) of the sampled pixels whose ``stride`` x ``stride`` block holds an
     unknown (NaN) depth: pooled, so an unknown pixel between sampled rays still counts."""
-    unknown = np.isnan(frame.depth_m)
-    if not unknown.any():
+    # The minimum is NaN exactly when a pixel is: a cheap test that builds no mask in the usual case.
+    if not np.isnan(frame.depth_m.min(initial=np.inf)):
         return np.empty((3, 0))
+    unknown = np.isnan(frame.depth_m)
     h, w = unknown.shape
     pooled = np.logical_or.reduceat(
         np.logical_or.reduceat(unknown, np.arange(0, h, stride), axis=0), np.arange(0, w, stride), axis=1

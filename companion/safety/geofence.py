@@ -5,6 +5,9 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numpy as np
+import numpy.typing as npt
+
 
 class Geofence:
     """A simple polygon of (north_m, east_m) vertices, either winding, and an AGL altitude band.
@@ -36,6 +39,8 @@ class Geofence:
             (an, ae, bn - an, be - ae, (bn - an) ** 2 + (be - ae) ** 2)
             for (an, ae), (bn, be) in zip(verts, verts[1:] + verts[:1], strict=True)
         )
+        # The same edges as columns of shape (edges, 1), for the vectorised point test.
+        self._edge_columns = tuple(np.array(column)[:, None] for column in zip(*self._edges, strict=True))
         if any(e[4] <= 0.0 for e in self._edges):
             raise ValueError("geofence vertices must be distinct (zero-length edge)")
         twice_area = sum(an * (ae + de) - (an + dn) * ae for an, ae, dn, de, _ in self._edges)
@@ -106,7 +111,32 @@ class Geofence:
 
     def contains(self, north_m: float, east_m: float, margin_m: float = 0.0) -> bool:
         """Inside the polygon and at least ``margin_m`` from its boundary."""
+        if margin_m <= 0.0 and self._inside(north_m, east_m):
+            return True  # the distance to the boundary is never negative: skip computing it
         return self.clearance_m(north_m, east_m) >= margin_m
+
+    def contains_points(
+        self, north_m: npt.NDArray[np.float64], east_m: npt.NDArray[np.float64]
+    ) -> npt.NDArray[np.bool_]:
+        """``contains(n, e)`` (margin 0) of many points at once, elementwise the same answers: the same
+        float operations as the scalar rules, vectorised over edges x points."""
+        shape = np.shape(north_m)
+        n, e = np.ravel(north_m), np.ravel(east_m)
+        an, ae, dn, de, l2 = self._edge_columns
+        with np.errstate(divide="ignore", invalid="ignore"):
+            crossed = ((an > n) != (an + dn > n)) & (e < ae + (n - an) * de / dn)
+        inside = np.logical_xor.reduce(crossed, axis=0)
+        outside = ~inside
+        if outside.any():
+            # Outside, margin 0 still admits the boundary itself: distance exactly 0 to the closest
+            # point of an edge; t is Python's min(1, max(0, t)) of ``_nearest_edge`` (signed zeros too).
+            n, e = n[outside], e[outside]
+            t = ((n - an) * dn + (e - ae) * de) / l2
+            t = np.where(t > 0.0, t, 0.0)
+            t = np.where(t < 1.0, t, 1.0)
+            on_edge = (n - (an + t * dn) == 0.0) & (e - (ae + t * de) == 0.0)
+            inside[outside] = on_edge.any(axis=0)
+        return inside.reshape(shape)
 
     def inward_direction_ne(self, north_m: float, east_m: float) -> tuple[float, float]:
         """Unit (north, east) direction in which the clearance grows fastest: away from the nearest

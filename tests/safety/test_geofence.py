@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -84,6 +85,23 @@ def test_contains_agrees_with_clearance_and_grid_distance(n: float, e: float, ma
     inside = (0 < n < 20 and 0 < e < 10) or (0 < n < 10 and 0 < e < 20)
     if abs(c) > 1e-9:
         assert (c > 0) == inside
+
+
+@pytest.mark.parametrize("fence", [L_SHAPE, BOX])
+def test_contains_points_answers_like_contains_at_margin_zero(fence: Geofence) -> None:
+    # A 2.5 m lattice puts many points exactly on edges and vertices; random points fill in between.
+    lattice = np.arange(-60.0, 70.0, 2.5)
+    north, east = np.meshgrid(lattice, lattice, indexing="ij")
+    rng = np.random.default_rng(0)
+    north = np.concatenate([north.ravel(), rng.uniform(-60.0, 70.0, 2000)]).reshape(2, -1)
+    east = np.concatenate([east.ravel(), rng.uniform(-60.0, 70.0, 2000)]).reshape(2, -1)
+    expected = np.array(
+        [
+            fence.clearance_m(n, e) >= 0.0
+            for n, e in zip(north.ravel().tolist(), east.ravel().tolist(), strict=True)
+        ]
+    )
+    assert np.array_equal(fence.contains_points(north, east), expected.reshape(north.shape))
 
 
 @settings(max_examples=200, deadline=None)
