@@ -7,6 +7,7 @@ Cameras are gimbal-stabilised: their extrinsics depend on the vehicle position a
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Self
@@ -124,6 +125,8 @@ _WORLD_RAYS_CACHE_BYTES = 32 << 20
 """Memory for rotated ray grids: gimbal-stabilised cameras turned in fixed yaw steps repeat their
 rotations (24 headings x 4 cameras at the strides of the shield and the footprints take about 17 MiB)."""
 _world_rays: dict[tuple[CameraIntrinsics, int, bytes], FloatArray] = {}
+_world_rays_lock = threading.Lock()
+"""The agent's thread and the caller's (the benchmark's metric quadtree) both fill the cache."""
 
 
 def world_rays(frame: CameraFrame, stride: int = 1) -> FloatArray:
@@ -141,9 +144,10 @@ def world_rays(frame: CameraFrame, stride: int = 1) -> FloatArray:
             np.moveaxis(unit_rays(frame.depth_intrinsics)[::stride, ::stride] @ rot.T, -1, 0)
         )
         rays.setflags(write=False)
-        _world_rays[key] = rays
-        while sum(r.nbytes for r in _world_rays.values()) > _WORLD_RAYS_CACHE_BYTES:
-            del _world_rays[next(iter(_world_rays))]  # oldest first: dicts keep insertion order
+        with _world_rays_lock:
+            _world_rays[key] = rays
+            while sum(r.nbytes for r in _world_rays.values()) > _WORLD_RAYS_CACHE_BYTES:
+                del _world_rays[next(iter(_world_rays))]  # oldest first: dicts keep insertion order
     return rays
 
 

@@ -14,6 +14,7 @@ Footprints are polygons in world (north, east); ``rasterise`` fills them on a ``
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -111,15 +112,18 @@ class DepthSamples:
         points, hit = depth_to_world_points(frame, stride)
         points.setflags(write=False)
         hit.setflags(write=False)
-        if len(_samples) >= _SAMPLES_CACHE_SIZE:
-            del _samples[next(iter(_samples))]  # oldest first: dicts keep insertion order
-        samples = _samples[key] = DepthSamples(frame, points, hit)
+        samples = DepthSamples(frame, points, hit)
+        with _samples_lock:
+            while len(_samples) >= _SAMPLES_CACHE_SIZE:
+                del _samples[next(iter(_samples))]  # oldest first: dicts keep insertion order
+            _samples[key] = samples
         return samples
 
 
 _SAMPLES_CACHE_SIZE = 8
 """Depth samples kept: the frames of the last two view sets."""
 _samples: dict[tuple[int, int], DepthSamples] = {}
+_samples_lock = threading.Lock()
 
 
 def ground_level_down_m(samples: list[DepthSamples], config: FootprintConfig) -> float | None:
