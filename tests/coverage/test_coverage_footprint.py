@@ -91,3 +91,20 @@ def test_box_footprint_rasterises_to_its_cells() -> None:
     # Boundary cells count (OpenCV fills inclusively): at most one extra row and column.
     assert 20 * 20 <= mask.sum() <= 21 * 21
     assert _at(mask, 5.0, 0.0) and not _at(mask, 12.0, 0.0)
+
+
+def test_footprints_of_the_same_frames_are_shared_and_of_new_frames_recomputed() -> None:
+    from companion.coverage import footprint as fp
+
+    first = render_viewset(Pose(0.0, 0.0, -10.0, 0.0), (Box(20.0, 0.0, 4.0, 4.0, 0.0, 15.0),), size=96)
+    again = ViewSet(first.pose, dict(first.frames), first.timestamp_us)  # another set, the same frames
+    assert footprints(again, CFG) is footprints(first, CFG)
+    moved = render_viewset(Pose(5.0, 0.0, -10.0, 0.0), (Box(20.0, 0.0, 4.0, 4.0, 0.0, 15.0),), size=96)
+    cached = footprints(moved, CFG)
+    uncached = fp._footprints(moved, CFG)
+    for a, b in zip(cached, uncached, strict=True):
+        assert np.array_equal(a.rasterise(GRID), b.rasterise(GRID))
+    assert not np.array_equal(cached[1].rasterise(GRID), footprints(first, CFG)[1].rasterise(GRID))
+    # Another configuration is another answer, not the cached one.
+    shorter = FootprintConfig(horizontal_range_m=CFG.horizontal_range_m / 2)
+    assert footprints(moved, shorter)[1].rasterise(GRID).sum() < cached[1].rasterise(GRID).sum()
