@@ -33,7 +33,6 @@ from sim.sitl import split_episode
 from .test_sitl_flights import (
     FLIGHT_TIMEOUT_S,
     REPO,
-    SPEED,
     assert_flight_dir,
     jsonl,
     only_flight_dir,
@@ -43,6 +42,11 @@ from .test_sitl_flights import (
 pytestmark = [pytest.mark.sitl, pytest.mark.mqtt, pytest.mark.slow]
 
 EPISODE_INDEX = 0
+SPEED = 3.0
+"""Slower than the flight tests' 5x: these flights share two cores with a broker, a ground client (and
+Chromium), and at 5x a saturated machine once lagged the velocity loop by several sim-time tenths of a
+second, so that it oscillated (setpoints +4.3 and -3.8 m/s) and overshot a 5 m forward by 1.8 m into a
+building the safety check had cleared with 3 m (2026-12-22, episode 0, step 4)."""
 COMPLETED = {"success", "failure", "stopped"}
 """Summary outcomes of a mission that ran to its end (not aborted, no error, no collision)."""
 CHROMIUM = find_chromium()
