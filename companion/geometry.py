@@ -157,7 +157,7 @@ def _strided_depth(
     """(strided depth as float64, hit, clip range) shared by the point builders below."""
     depth = frame.depth_m[::stride, ::stride].astype(np.float64)
     clip = frame.max_range_m if max_range_m is None else min(max_range_m, frame.max_range_m)
-    return depth, depth < min(clip, frame.max_range_m) - 1e-3, clip
+    return depth, depth < clip - 1e-3, clip  # clip never exceeds the frame's range
 
 
 def depth_to_world_points(
