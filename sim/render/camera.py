@@ -72,15 +72,24 @@ def frustum_visible(
     centers_ned: F64,
     radii_m: F64,
 ) -> npt.NDArray[np.bool_]:
-    """Which bounding spheres may intersect the view frustum (conservative)."""
-    rel = (centers_ned - tf_camera_to_world[:3, 3]) @ tf_camera_to_world[:3, :3]
+    """Which bounding spheres (U,) may intersect the view frustum (conservative).
+
+    ``tf_camera_to_world`` may be a stack (V, 4, 4) of views: the answer is then (V, U), in one
+    vectorised pass (a renderer culls its four views at once)."""
+    tf = np.asarray(tf_camera_to_world, dtype=np.float64)
+    stack = tf.reshape(-1, 4, 4)
+    rot_t = stack[:, :3, :3].transpose(0, 2, 1)
+    # Camera-frame centres, coordinates first (V, 3, U): R^T c - R^T o, one product for all views;
+    # reductions over a short leading axis are what NumPy does fast.
+    rel = rot_t @ centers_ned.T - (rot_t @ stack[:, :3, 3:4])
     x_lo, x_hi = -k.cx / k.fx, (k.width - k.cx) / k.fx
     y_lo, y_hi = -k.cy / k.fy, (k.height - k.cy) / k.fy
     planes = np.array([[1.0, 0.0, -x_lo], [-1.0, 0.0, x_hi], [0.0, 1.0, -y_lo], [0.0, -1.0, y_hi]])
     planes /= np.linalg.norm(planes, axis=-1, keepdims=True)
-    side = rel @ planes.T >= -radii_m[:, None]
+    side = (planes @ rel).min(axis=1) >= -radii_m
     z = rel[:, 2]
-    return side.all(axis=1) & (z >= near_m - radii_m) & (z <= far_m + radii_m)
+    visible = side & (z >= near_m - radii_m) & (z <= far_m + radii_m)
+    return visible.reshape(tf.shape[:-2] + visible.shape[-1:])
 
 
 def draw_ranges(

@@ -74,10 +74,13 @@ class RenderConfig(StrictModel):
     """Far clipping distance of the colour pass (geometry beyond the depth range still shows in RGB)."""
     terrain_tile_cells: int = Field(32, ge=1)
     """Terrain is split into square tiles of this many cells (frustum culling, simplification)."""
-    terrain_tolerance_m: float = Field(0.03, ge=0)
+    terrain_tolerance_m: float = Field(0.2, ge=0)
     """A terrain tile is triangulated coarser (steps tile, tile/2, ... cells) while its surface stays
-    within this height of the full-resolution one at every cell centre (flat tiles: two triangles)."""
-    terrain_skirt_m: float = Field(0.06, ge=0)
+    within this height of the full-resolution one at every cell centre (flat tiles: two triangles).
+    0.2 m is a fifth of a belief cell and under the coverage raster's 0.5 m; against 0.03 m it cuts
+    the terrain of a generated scene from 14800 to 1750 triangles, a third of a depth set on
+    llvmpipe (#16)."""
+    terrain_skirt_m: float = Field(0.2, ge=0)
     """Depth of the skirts that close cracks between tiles of different steps (>= the tolerance)."""
     object_sort_tile_m: float = Field(25.0, gt=0)
     """Objects are stored tile by tile (this size) so that visible objects form few draw ranges."""

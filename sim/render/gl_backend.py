@@ -477,14 +477,18 @@ class ModernGLRenderer(Renderer):
         ctx.front_face, ctx.cull_face = "ccw", "back"
         mesh = self.mesh
         split = mesh.terrain_units
-        kinds = ((target.terrain, slice(0, split)), (target.objects, slice(split, None)))
-        for view, tf in enumerate(tfs):
+        # Objects first: the depth test then rejects the terrain behind them before it is shaded (a
+        # tenth of a depth set on llvmpipe). Where the two meet at exactly equal depth the object wins.
+        kinds = ((target.objects, slice(split, None)), (target.terrain, slice(0, split)))
+        visible_all = frustum_visible(
+            np.stack(tfs), k, cfg.near_m, far_m, mesh.unit_center_ned, mesh.unit_radius_m
+        )
+        for view, (tf, visible) in enumerate(zip(tfs, visible_all, strict=True)):
             y0 = view * k.height
             target.fbo.viewport = (0, y0, k.width, k.height)
             ctx.depth_func = "<"
             clip = _mat(clip_from_relative(tf, k, cfg.near_m, far_m))
             cam = tuple(float(x) for x in tf[:3, 3])
-            visible = frustum_visible(tf, k, cfg.near_m, far_m, mesh.unit_center_ned, mesh.unit_radius_m)
             for surface, units in kinds:
                 first, count = mesh.unit_first[units], mesh.unit_count[units]
                 ranges = draw_ranges(visible[units], first, count, cfg.cull_merge_gap_triangles)

@@ -212,6 +212,21 @@ def test_frustum_culling_is_conservative() -> None:
         assert frustum_visible(tf, k, 0.1, 100.0, behind[None], np.array([10.5]))[0]
 
 
+def test_frustum_culling_of_a_stack_of_views_is_each_views_answer() -> None:
+    rng = np.random.default_rng(4)
+    k = CameraIntrinsics.from_fov(64, 48, 80.0)
+    tfs = np.stack([tf_camera_to_world(Pose(3.0, -1.0, -12.0, 71.0), m) for m in DEFAULT_MOUNTS])
+    centres = rng.uniform(-60.0, 60.0, (500, 3))
+    radii = rng.uniform(0.0, 8.0, 500)
+    stacked = frustum_visible(tfs, k, 0.1, 50.0, centres, radii)
+    assert stacked.shape == (len(DEFAULT_MOUNTS), 500)
+    for tf, row in zip(tfs, stacked, strict=True):
+        single = frustum_visible(tf, k, 0.1, 50.0, centres, radii)
+        assert single.shape == (500,)
+        np.testing.assert_array_equal(row, single)
+        assert 0 < row.sum() < 500, "the sample must exercise both answers"
+
+
 @given(st.lists(st.booleans(), min_size=1, max_size=40), st.integers(0, 30))
 def test_draw_ranges_cover_exactly_the_visible_units_up_to_merged_gaps(visible: list[bool], gap: int) -> None:
     rng = np.random.default_rng(len(visible))
