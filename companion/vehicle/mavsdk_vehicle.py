@@ -94,8 +94,9 @@ class MavsdkVehicleConfig(StrictModel):
     setpoint (the profile's point now) corrects the rest: PX4's velocity loop alone leaves 20 % of a
     3 m/s step untracked after 4 s and drifts 0.1 m/s on a zero setpoint (PX4 SITL/SIH)."""
     settle_push: float = Field(0.5, ge=0, le=1.0)
-    """After the profile, once the vehicle has come to rest (``arrival_speed_m_s``) off the target, the
-    position setpoint lies past the target by this share of the estimate's remaining error: PX4
+    """After the profile, once the vehicle has come to rest (``arrival_speed_m_s``) just off the target
+    (within 1.5 arrival tolerances), the position setpoint lies past the target by this share of the
+    estimate's remaining error: PX4
     holding a setpoint wanders up to 1.0 m off it (p95), and on the target itself 2 of 108 actions
     did not settle within the tolerance (PX4 SITL/SIH, speed 2). A stalled companion then leaves the
     vehicle at most this share of that error past the target."""
@@ -178,6 +179,10 @@ class _Telemetry:
     flight_mode: FlightMode = FlightMode.UNKNOWN
     health_ok: bool = False
     home: GeoPoint | None = None
+
+
+_PUSH_RANGE = 1.5
+"""``settle_push`` applies within this many arrival tolerances of the target."""
 
 
 class _Arrival:
@@ -764,11 +769,16 @@ class MavsdkVehicle:
             _, feed_m_s = path.at(elapsed_s + cfg.velocity_lead_s)
             feed_m_s = min(feed_m_s, gain_1_s * (length - along_m))
             reference = [s0 + u * along_m for u, s0 in zip(unit, start_ned, strict=True)]
-            if elapsed_s >= duration_s and arrival.speed_m_s <= cfg.arrival_speed_m_s:
-                # Come to rest off the target: aim past it by a share of what is left, so that the
-                # estimate closes on it (PX4's own hold sits up to 1 m off a held setpoint). Never
-                # while the vehicle still moves: that would only add to an overshoot.
-                here_ned = (here.north_m, here.east_m, here.down_m)
+            here_ned = (here.north_m, here.east_m, here.down_m)
+            if (
+                elapsed_s >= duration_s
+                and arrival.speed_m_s <= cfg.arrival_speed_m_s
+                and math.dist(reference, here_ned) <= _PUSH_RANGE * cfg.arrival_tolerance_m
+            ):
+                # Come to rest just off the target: aim past it by a share of what is left, so that
+                # the estimate closes on it (PX4's own hold sits up to 1 m off a held setpoint).
+                # Never while the vehicle still moves, nor far off (after a stall it may stop short
+                # of the end): that would only add to an overshoot.
                 reference = [r + cfg.settle_push * (r - h) for r, h in zip(reference, here_ned, strict=True)]
             yaw_sp = wrap_deg(start.yaw_deg + turn.at(elapsed_s + cfg.yaw_lead_s)[0])
             await self._send_reference(reference, [u * feed_m_s for u in unit], yaw_sp)

@@ -54,6 +54,13 @@ def least_time_s(vehicle: MavsdkVehicle, action: Action, steps: ActionSteps) -> 
     return vehicle.limits.least_time_s(c.north_m, c.east_m, c.down_m, c.yaw_deg)
 
 
+STALL_OVERSHOOT_M = 1.5
+"""How far past a forward's end a stalled companion may let the vehicle go, by the farthest of the
+estimates (noisy) ``forward_through_a_stall`` watches: PX4 overshoots a plain 5 m move by up to
+0.9 m when nothing stalls (its velocity loop lags), and the collision capsule's clearance is 3 m.
+Velocity setpoints went 3.8 m past it on PX4 and 10 m on our SITL autopilot."""
+
+
 @dataclass(frozen=True, slots=True)
 class StallProbe:
     """What ``forward_through_a_stall`` measured."""
@@ -96,6 +103,20 @@ async def forward_through_a_stall(
     finally:
         watcher.cancel()
     return StallProbe(stalled_s, result, farthest_m)
+
+
+async def stall_flight(
+    url: str, config: MavsdkVehicleConfig, steps: ActionSteps, takeoff_m: float = 10.0
+) -> StallProbe:
+    """Connect, take off, enter offboard, ``forward_through_a_stall``, land."""
+    vehicle = MavsdkVehicle(config, steps)
+    async with vehicle.session(url):
+        await vehicle.wait_ready()
+        await vehicle.arm_and_takeoff(takeoff_m)
+        await vehicle.start_offboard()
+        probe = await forward_through_a_stall(vehicle, steps)
+        await vehicle.land()
+    return probe
 
 
 def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, float | int]]:

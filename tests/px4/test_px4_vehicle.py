@@ -16,7 +16,7 @@ from companion.geometry import local_ne_to_global
 from companion.safety.geofence import Geofence
 from companion.types import ActionSteps
 from companion.vehicle.mavsdk_vehicle import MavsdkVehicle, MavsdkVehicleConfig
-from companion.vehicle.perf import ROUND, StallProbe, action_errors, forward_through_a_stall
+from companion.vehicle.perf import ROUND, STALL_OVERSHOOT_M, action_errors, stall_flight
 from sim.px4sih import Px4Sih
 
 from .conftest import GcsListener
@@ -73,26 +73,13 @@ def test_a_stalled_companion_does_not_carry_px4_past_the_commanded_end(
     px4: Callable[..., Px4Sih], gcs: Callable[[int], GcsListener]
 ) -> None:
     """The companion's event loop blocks for 1 s in the middle of a forward (2 s of PX4's time at 2x)
-    while MAVSDK re-sends the last setpoint: PX4 must stop at or before the commanded end (on the
+    while MAVSDK re-sends the last setpoint: PX4 must stop near the commanded end (on the
     velocity setpoints of before it flew on to 8.8 m along a 5 m forward)."""
     sim = px4(speed=2.0)
     gcs(sim.sysid)
-    config = MavsdkVehicleConfig()
     steps = ActionSteps()
-
-    async def fly() -> StallProbe:
-        vehicle = MavsdkVehicle(config, steps)
-        async with vehicle.session(sim.url):
-            await vehicle.wait_ready()
-            await vehicle.arm_and_takeoff(10.0)
-            await vehicle.start_offboard()
-            probe = await forward_through_a_stall(vehicle, steps)
-            await vehicle.land()
-            return probe
-
-    probe = asyncio.run(fly())
+    probe = asyncio.run(stall_flight(sim.url, MavsdkVehicleConfig(), steps))
     print(f"\n{probe}")
     assert probe.stalled_s >= 0.95
     assert probe.result.completed, probe.result.note
-    # PX4 overshoots a plain 5 m forward by up to 0.9 m (its velocity loop lags): a stall may add little.
-    assert probe.farthest_m <= steps.horizontal_m + 1.5, probe
+    assert probe.farthest_m <= steps.horizontal_m + STALL_OVERSHOOT_M, probe
