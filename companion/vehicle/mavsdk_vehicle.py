@@ -118,9 +118,11 @@ class MavsdkVehicleConfig(StrictModel):
     overshoots by 4 deg and reaches 3 deg of its setpoint after 0.76 s) ..."""
     arrival_updates: int = Field(3, ge=1)
     """... for this many consecutive telemetry updates (60 ms at 50 Hz)."""
-    settle_timeout_s: float = Field(4.0, gt=0)
+    settle_timeout_s: float = Field(6.0, gt=0)
     """Time after the profile's end for the arrival test to pass; past it the action ends ``inexact``
-    with the pose it achieved, and the mission goes on from there."""
+    with the pose it achieved, and the mission goes on from there. PX4 holding a position setpoint
+    wanders (median 0.44 m/s, PX4 SITL/SIH): with 4 s, 3 of 72 horizontal moves at speed 2 were still
+    1.05-1.3 m off and moving; with 6 s none of 18 (the slowest arrived 4.6 s wall after its start)."""
     distance_sensor_max_age_s: float = Field(0.5, gt=0)
     """A rangefinder reading older than this is ignored for the height above ground."""
     watchdog_timeout_s: float = Field(30.0, gt=0)
