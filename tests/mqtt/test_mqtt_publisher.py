@@ -120,7 +120,7 @@ def test_broker_outage_loses_no_events_and_never_blocks_the_loop(
     # The flight loop: publishing (including the fsync'd spool append) and the loop's own latency. A
     # blocking reconnect would cost the connect timeout (2 s); the bounds leave room for a busy machine
     # (the typical cost is for a benchmark, not this test: it was 0.7 ms idle, 3.6 ms on a loaded one;
-    # one fsync took 113 ms in a CI run on 2026-12-24, so the bound sits between that and 2 s).
+    # one step, with its fsync, took 113 ms in a CI run on 2026-12-24: the bound sits between that and 2 s).
     assert max(r["step_ms"]) < 500.0, r["step_ms"]
     assert statistics.quantiles(r["late_ms"], n=20)[-1] < 25.0, r["late_ms"]
     print(
