@@ -20,10 +20,11 @@ import multiprocessing
 import os
 import signal
 import sys
+import threading
 import time
 import traceback
 import zlib
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
@@ -638,10 +639,13 @@ def run_bench(
         if realism != "exact":
             args = [(*a, realism) for a in args]
         if workers <= 1 and executor_factory is None:
-            for a in args:
-                rec = _run_and_write(*a)
-                if bar:
-                    bar.update(rec)
+            with _interrupt_between_episodes() as interrupted:
+                for a in args:
+                    rec = _run_and_write(*a)
+                    if bar:
+                        bar.update(rec)
+                    if interrupted.is_set():
+                        raise KeyboardInterrupt
         else:
             _run_pooled(args, workers, executor_factory, bar)
         wall_s = time.monotonic() - t0
@@ -656,6 +660,30 @@ def run_bench(
         write_json_atomic(out_dir / agent / "summary.json", summary)
         summaries[agent] = summary
     return BenchResult(summaries)
+
+
+@contextlib.contextmanager
+def _interrupt_between_episodes() -> Iterator[threading.Event]:
+    """Ctrl-C in a one-process run: the running episode ends and writes its record, as a pool
+    worker's does, and the run stops after it; a second Ctrl-C stops at once. Yields the event that
+    the first one sets. A KeyboardInterrupt raised wherever the signal lands can hit asyncio's own
+    set-up or tear-down of an episode's event loop and leave the loop half closed, whose ``__del__``
+    then prints a traceback at exit."""
+    interrupted = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield interrupted
+        return
+    before = signal.getsignal(signal.SIGINT)
+
+    def on_sigint(signum: int, frame: Any) -> None:
+        interrupted.set()
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+    signal.signal(signal.SIGINT, on_sigint)
+    try:
+        yield interrupted
+    finally:
+        signal.signal(signal.SIGINT, before)
 
 
 def _spawn_pool(workers: int) -> Executor:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -100,6 +102,25 @@ def test_a_crash_in_one_episode_is_recorded_and_the_run_goes_on(
     again = run_bench(["aerobelief"], episodes, tmp_path, MISSION, resume=True, progress=False)
     assert again.summaries["aerobelief"]["episodes_run"] == 1
     assert again.summaries["aerobelief"]["episodes"] == 3 and again.summaries["aerobelief"]["errors"] == 0
+
+
+def test_ctrl_c_in_one_process_lets_the_running_episode_write_its_record(
+    tmp_path: Path, episodes, monkeypatch
+) -> None:
+    real = runner.simulate_episode
+
+    def interrupted(ep, *args, **kwargs):
+        if ep.episode_id == episodes[0].episode_id:
+            os.kill(os.getpid(), signal.SIGINT)  # as Ctrl-C lands while the first episode flies
+        return real(ep, *args, **kwargs)
+
+    monkeypatch.setattr(runner, "simulate_episode", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run_bench(["aerobelief"], episodes, tmp_path, MISSION, progress=False)
+    records = _records(tmp_path, "aerobelief")
+    assert [r["episode_id"] for r in records] == [episodes[0].episode_id]
+    assert records[0]["termination"] != "error"
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
 def test_unknown_agent_is_refused(tmp_path: Path, episodes) -> None:
