@@ -6,7 +6,8 @@
 
 Instance ``i`` (0-9) sends its offboard/API stream to UDP 14540+i and has MAV_SYS_ID i+1. The script
 prints the PX4 process id last and returns while PX4 runs; ``stop()`` ends it by that id (SIGTERM:
-a clean shutdown in 1-2 s). Every start gets a fresh working directory, so a fresh vehicle.
+a clean shutdown in 1-2 s). Every start gets a fresh working directory, so a fresh vehicle; one
+made here (no ``workdir`` given) is removed by ``stop()``, so read ``log()`` before it.
 
 A build folder copied without its symlinks (``bin/px4-<module>`` saved as 3-byte files reading
 ``px4``) cannot start: PX4's startup script runs those names as commands. Such a folder is run
@@ -92,6 +93,7 @@ class Px4Sih:
         self.home = home
         self.params = dict(params or {})
         self.workdir = workdir
+        self._made_workdir = False
         self.pid: int | None = None
 
     @property
@@ -113,19 +115,24 @@ class Px4Sih:
             args += ["--param", f"{name}={value}"]
         if self.workdir is None:  # the script makes one too, but then only its output would name it
             self.workdir = Path(tempfile.mkdtemp(prefix=f"px4-sih-{self.instance}."))
+            self._made_workdir = True
         args += ["--workdir", str(self.workdir)]
         try:
-            done = subprocess.run(args, capture_output=True, text=True, timeout=30, check=False)
-        except (OSError, subprocess.TimeoutExpired) as err:
-            raise Px4SihError(f"{script}: {err}") from None
-        lines = done.stdout.strip().splitlines()
-        if done.returncode != 0 or not lines or not lines[-1].strip().isdigit():
-            raise Px4SihError(f"{script} failed (exit {done.returncode}): {done.stderr.strip()[-800:]}")
-        self.pid = int(lines[-1])
-        if ready_wait_s > 0:
-            time.sleep(ready_wait_s)
-        if not self.running:
-            raise Px4SihError(f"PX4 exited right after its start; its log:\n{self.log()[-2000:]}")
+            try:
+                done = subprocess.run(args, capture_output=True, text=True, timeout=30, check=False)
+            except (OSError, subprocess.TimeoutExpired) as err:
+                raise Px4SihError(f"{script}: {err}") from None
+            lines = done.stdout.strip().splitlines()
+            if done.returncode != 0 or not lines or not lines[-1].strip().isdigit():
+                raise Px4SihError(f"{script} failed (exit {done.returncode}): {done.stderr.strip()[-800:]}")
+            self.pid = int(lines[-1])
+            if ready_wait_s > 0:
+                time.sleep(ready_wait_s)
+            if not self.running:
+                raise Px4SihError(f"PX4 exited right after its start; its log:\n{self.log()[-2000:]}")
+        except Px4SihError:
+            self.stop()  # a failed start leaves neither a process nor its folder behind
+            raise
 
     @property
     def running(self) -> bool:
@@ -143,7 +150,16 @@ class Px4Sih:
         return path.read_text(encoding="utf-8", errors="replace") if path and path.is_file() else ""
 
     def stop(self, timeout_s: float = 10.0) -> None:
-        """SIGTERM, then SIGKILL if PX4 has not ended within ``timeout_s``."""
+        """SIGTERM, then SIGKILL if PX4 has not ended within ``timeout_s``; then remove the working
+        directory if this object made it (PX4 writes about 15 MB there: logs, dataman, parameters)."""
+        try:
+            self._end_process(timeout_s)
+        finally:
+            if self._made_workdir and self.workdir is not None:
+                shutil.rmtree(self.workdir, ignore_errors=True)
+                self.workdir, self._made_workdir = None, False
+
+    def _end_process(self, timeout_s: float) -> None:
         if self.pid is None:
             return
         pid, self.pid = self.pid, None

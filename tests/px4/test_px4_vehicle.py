@@ -7,7 +7,9 @@ failsafes are the ones a user flies.
 from __future__ import annotations
 
 import asyncio
+import time
 from collections.abc import Callable
+from pathlib import Path
 
 import pytest
 from mavsdk.asyncio.plugins.geofence import GeofenceAsync
@@ -19,7 +21,7 @@ from companion.vehicle.mavsdk_vehicle import MavsdkVehicle, MavsdkVehicleConfig
 from companion.vehicle.perf import ROUND, action_errors
 from sim.px4sih import Px4Sih
 
-from .conftest import GcsListener
+from .conftest import PX4_ROOT, GcsListener, free_instance
 
 pytestmark = [pytest.mark.px4, pytest.mark.slow]
 
@@ -67,3 +69,21 @@ def test_every_action_on_px4_within_the_arrival_tolerances(
     assert vehicle.announced == ["AeroBelief: test flight"]  # sent as this onboard computer's STATUSTEXT
     assert [mode for _, mode in ground.modes][-1] in {"HOLD", "LAND"}  # disarmed after the auto-land
     assert "OFFBOARD" in [mode for _, mode in ground.modes]
+
+
+def test_px4_sih_removes_only_the_working_folder_it_made(tmp_path: Path) -> None:
+    """PX4 writes about 15 MB into its working folder each start: one left per test filled /tmp."""
+    if PX4_ROOT is None:
+        pytest.skip("no PX4 SITL here: ../shared/px4-sih is absent (set AEROBELIEF_PX4_SIH to its folder)")
+    sim = Px4Sih(PX4_ROOT, instance=free_instance())
+    sim.start(ready_wait_s=0.5)
+    made = sim.workdir
+    assert made is not None and (made / "px4.log").is_file() and "INFO" in sim.log()
+    sim.stop()
+    assert not made.exists() and sim.workdir is None
+    given = tmp_path / "px4"
+    given.mkdir()
+    with Px4Sih(PX4_ROOT, instance=free_instance(), workdir=given) as kept:
+        time.sleep(0.5)
+        assert kept.running
+    assert (given / "px4.log").is_file()
