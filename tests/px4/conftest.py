@@ -36,6 +36,13 @@ def _udp_free(port: int) -> bool:
     return True
 
 
+def px4_root() -> Path:
+    """The PX4 SIH folder; the test is skipped, saying why, where there is none."""
+    if PX4_ROOT is None:
+        pytest.skip("no PX4 SITL here: ../shared/px4-sih is absent (set AEROBELIEF_PX4_SIH to its folder)")
+    return PX4_ROOT
+
+
 def free_instance() -> int:
     """A PX4 instance number none of whose UDP ports is taken."""
     for i in range(1, 10):
@@ -122,13 +129,11 @@ class GcsListener:
 @pytest.fixture
 def px4(tmp_path: Path) -> Iterator[Callable[..., Px4Sih]]:
     """``px4(speed=3, params={...}, home=(lat, lon, alt))`` starts PX4 SITL on a free instance."""
-    if PX4_ROOT is None:
-        pytest.skip("no PX4 SITL here: ../shared/px4-sih is absent (set AEROBELIEF_PX4_SIH to its folder)")
+    root = px4_root()
     started: list[Px4Sih] = []
 
     def start(speed: float = 3.0, **kwargs: object) -> Px4Sih:
-        assert PX4_ROOT is not None
-        sim = Px4Sih(PX4_ROOT, instance=free_instance(), speed=speed, **kwargs)  # type: ignore[arg-type]
+        sim = Px4Sih(root, instance=free_instance(), speed=speed, **kwargs)  # type: ignore[arg-type]
         sim.start(ready_wait_s=0.5)
         started.append(sim)
         return sim

@@ -21,7 +21,7 @@ from companion.vehicle.mavsdk_vehicle import MavsdkVehicle, MavsdkVehicleConfig
 from companion.vehicle.perf import ROUND, action_errors
 from sim.px4sih import Px4Sih
 
-from .conftest import PX4_ROOT, GcsListener, free_instance
+from .conftest import GcsListener, free_instance, px4_root
 
 pytestmark = [pytest.mark.px4, pytest.mark.slow]
 
@@ -73,9 +73,8 @@ def test_every_action_on_px4_within_the_arrival_tolerances(
 
 def test_px4_sih_removes_only_the_working_folder_it_made(tmp_path: Path) -> None:
     """PX4 writes about 15 MB into its working folder each start: one left per test filled /tmp."""
-    if PX4_ROOT is None:
-        pytest.skip("no PX4 SITL here: ../shared/px4-sih is absent (set AEROBELIEF_PX4_SIH to its folder)")
-    sim = Px4Sih(PX4_ROOT, instance=free_instance())
+    root = px4_root()
+    sim = Px4Sih(root, instance=free_instance())
     sim.start(ready_wait_s=0.5)
     made = sim.workdir
     assert made is not None and (made / "px4.log").is_file() and "INFO" in sim.log()
@@ -83,7 +82,7 @@ def test_px4_sih_removes_only_the_working_folder_it_made(tmp_path: Path) -> None
     assert not made.exists() and sim.workdir is None
     given = tmp_path / "px4"
     given.mkdir()
-    with Px4Sih(PX4_ROOT, instance=free_instance(), workdir=given) as kept:
+    with Px4Sih(root, instance=free_instance(), workdir=given) as kept:
         time.sleep(0.5)
         assert kept.running
     assert (given / "px4.log").is_file()
