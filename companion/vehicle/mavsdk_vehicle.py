@@ -1,13 +1,15 @@
 """The MAVSDK vehicle: the companion's link to a PX4 autopilot (hardware, PX4 SITL, or the project's SITL).
 
 Each discrete action is one time-optimal profile within the autopilot's own limits
-(``companion/vehicle/trajectory.py``), flown as offboard velocity + yaw setpoints (``set_velocity_ned``
-with ``VelocityNedYaw``) closed on the position estimate until the arrival test passes, or ends
-``inexact`` with the pose it reached; between actions one position setpoint holds the pose. Around that:
-the guarded offboard entry of MAVSDK-Python's ``examples/offboard_velocity_body.py`` (on failure disarm
-or hold, and abort), flight-mode watching that notices autopilot failsafes, crash reports from STATUSTEXT,
-and the app's own setpoint staleness watchdog (MAVSDK re-sends the last setpoint every 50 ms, so the
-autopilot's offboard-loss failsafe never sees a hung planner).
+(``companion/vehicle/trajectory.py``), flown as offboard setpoints of the profile's position with its
+velocity and yaw as feed-forward (``set_position_velocity_ned``), so that the autopilot closes the
+position loop on its own estimate; after the profile, velocity + yaw setpoints closed on the estimate
+settle it until the arrival test passes, or it ends ``inexact`` with the pose it reached; between
+actions one position setpoint holds the pose. Around that: the guarded offboard entry of
+MAVSDK-Python's ``examples/offboard_velocity_body.py`` (on failure disarm or hold, and abort),
+flight-mode watching that notices autopilot failsafes, crash reports from STATUSTEXT, and the app's
+own setpoint staleness watchdog (MAVSDK re-sends the last setpoint every 50 ms, so the autopilot's
+offboard-loss failsafe never sees a hung planner).
 
 Lifecycle::
 
@@ -87,13 +89,19 @@ class MavsdkVehicleConfig(StrictModel):
     action's motion profile uses. PX4 tracks a profile at its full limits with a lag of about 0.25 s."""
     max_horizontal_speed_m_s: float = Field(5.0, gt=0)
     """Cap on the profile's horizontal speed below MPC_XY_VEL_MAX (a 5 m move peaks at 2.9 m/s anyway)."""
-    position_gain_1_s: float = Field(1.5, gt=0)
-    """Velocity correction per metre between the profile's reference and the estimate. PX4's velocity
-    loop alone leaves 20 % of a 3 m/s step untracked after 4 s and drifts 0.1 m/s on a zero setpoint
-    (measured on PX4 SITL/SIH), so the profile is closed on position."""
     velocity_lead_s: float = Field(0.25, ge=0, le=1.0)
-    """The velocity feed-forward is taken this far ahead on the profile: PX4's velocity response to a
-    step lags by about this (0.3 s to 15 % of a 3 m/s step, measured)."""
+    """Each setpoint is the profile's point and velocity this far ahead: PX4's velocity response to a
+    step lags by about this (0.3 s to 15 % of a 3 m/s step, measured), and with the profile's point of
+    the moment PX4 trailed it, so that horizontal moves took 1.45x their least time instead of 1.22x
+    (PX4 SITL/SIH, speed 1). The position part is needed: PX4's velocity loop alone leaves 20 % of a
+    3 m/s step untracked after 4 s and drifts 0.1 m/s on a zero setpoint."""
+    position_gain_1_s: float = Field(1.5, gt=0)
+    """After the profile, while settling on the target: the velocity setpoint per metre between the
+    target and the estimate. Settling flies velocity setpoints closed here because PX4 holding a
+    position setpoint wanders up to 1 m off it (median 0.44 m/s, PX4 SITL/SIH): on position setpoints
+    3 of 72 horizontal moves at speed 2 had not settled within the tolerance after 4 s, on these none
+    of 54. Near the target they are small: a stall of T seconds then carries the vehicle at most
+    (gain T - 1) times the remaining error past it."""
     yaw_lead_s: float = Field(0.25, ge=0, le=1.0)
     """The same for the heading setpoint (PX4 reached 7 % of a 90 deg yaw step after 0.3 s)."""
     arrival_tolerance_m: float = Field(1.0, gt=0)
@@ -621,6 +629,15 @@ class MavsdkVehicle:
         setpoint = VelocityNedYaw(v_north, v_east, v_down, yaw_deg)
         await self._call("velocity setpoint", lambda: offboard.set_velocity_ned(setpoint))
 
+    async def _send_reference(
+        self, position_ned: list[float], velocity_ned: list[float], yaw_deg: float
+    ) -> None:
+        """One position setpoint with a velocity feed-forward (PX4 adds its position loop's output to it)."""
+        _, _, offboard, _, _ = self._need()
+        position = PositionNedYaw(*position_ned, yaw_deg)
+        velocity = VelocityNedYaw(*velocity_ned, yaw_deg)
+        await self._call("reference setpoint", lambda: offboard.set_position_velocity_ned(position, velocity))
+
     async def _hold_position(self, pose: Pose) -> None:
         """Between actions, hold ``pose`` with one offboard position setpoint: on a zero velocity setpoint
         PX4 drifts with its velocity estimate's bias (1.9 m in 15 s, measured), and a slow decision or a
@@ -696,9 +713,18 @@ class MavsdkVehicle:
         return stamp_us / 1e6 if stamp_us > 0 else time.monotonic()
 
     async def _fly_to(self, target: Pose) -> tuple[bool, str]:
-        """Fly a motion profile to ``target`` as velocity setpoints closed on the position estimate, then
-        settle; (completed, note), the note starting ``inexact:`` when it did not settle in time. Times run on
-        the autopilot's clock, so a SITL autopilot faster than real time flies the same profile."""
+        """Fly a motion profile to ``target``, then settle; (completed, note), the note starting
+        ``inexact:`` when it did not settle in time. Times run on the autopilot's clock, so a SITL
+        autopilot faster than real time flies the same profile.
+
+        Each setpoint is the profile's point with its velocity as feed-forward (``velocity_lead_s``
+        ahead), so that the autopilot closes the position loop itself, on its own estimate at its own
+        rate. Closed here instead, on telemetry that lags when the companion is loaded, the loop
+        oscillated and overshot a cleared 5 m forward into a wall (SITL at 3x beside a browser and a
+        broker); a stalled companion left flying on its last velocity. The feed-forward is bounded so
+        that a reference that stops updating settles within the arrival tolerance past the commanded
+        end (``AutopilotLimits.gain_along_1_s``). Settling after the profile flies small velocity
+        setpoints towards the target (``position_gain_1_s``)."""
         cfg = self.config
         limits = (self.limits or await self.read_limits()).scaled(
             cfg.profile_fraction, cfg.max_horizontal_speed_m_s
@@ -706,11 +732,14 @@ class MavsdkVehicle:
         start = self.pose()
         delta = (target.north_m - start.north_m, target.east_m - start.east_m, target.down_m - start.down_m)
         length = math.sqrt(sum(x * x for x in delta))
-        unit = tuple(x / length for x in delta) if length > 1e-6 else (0.0, 0.0, 0.0)
+        moves = length > 1e-6
+        unit = (delta[0] / length, delta[1] / length, delta[2] / length) if moves else (0.0, 0.0, 0.0)
         path, turn = limits.plan(*delta, wrap_deg(target.yaw_deg - start.yaw_deg))
         duration_s = max(path.duration_s, turn.duration_s)
+        gain_1_s = limits.gain_along_1_s(unit) if moves else 0.0
         k = cfg.position_gain_1_s
         start_ned = (start.north_m, start.east_m, start.down_m)
+        target_ned = (target.north_m, target.east_m, target.down_m)
         t0 = self._autopilot_time_s()
         arrival = _Arrival(cfg)
         while True:
@@ -738,19 +767,23 @@ class MavsdkVehicle:
                         f"{INEXACT}: {error_m:.2f} m, {yaw_error_deg:.1f} deg from the commanded pose and "
                         f"{arrival.speed_m_s:.2f} m/s after {elapsed_s:.1f} s (profile {duration_s:.1f} s)"
                     )
-            along_m, _ = path.at(elapsed_s)
-            _, feed_m_s = path.at(elapsed_s + cfg.velocity_lead_s)
-            here_ned = (here.north_m, here.east_m, here.down_m)
-            v = [
-                u * feed_m_s + k * (s0 + u * along_m - h)
-                for u, s0, h in zip(unit, start_ned, here_ned, strict=True)
-            ]
-            v_h = math.hypot(v[0], v[1])
-            if v_h > limits.horizontal.speed:
-                v[0], v[1] = v[0] / v_h * limits.horizontal.speed, v[1] / v_h * limits.horizontal.speed
-            v[2] = min(max(v[2], -limits.up.speed), limits.down.speed)
             yaw_sp = wrap_deg(start.yaw_deg + turn.at(elapsed_s + cfg.yaw_lead_s)[0])
-            await self._send_velocity(v[0], v[1], v[2], yaw_sp)
+            here_ned = (here.north_m, here.east_m, here.down_m)
+            if elapsed_s < path.duration_s:
+                along_m, feed_m_s = path.at(elapsed_s + cfg.velocity_lead_s)
+                # A frozen setpoint settles feed / gain beyond its point: at most the arrival
+                # tolerance past the end, which a flight's collision check already allows for
+                # (``ExecutionConfig.position_uncertainty_m``, raised to it by ``sim.sitl``).
+                feed_m_s = min(feed_m_s, gain_1_s * (length + cfg.arrival_tolerance_m - along_m))
+                reference = [s0 + u * along_m for u, s0 in zip(unit, start_ned, strict=True)]
+                await self._send_reference(reference, [u * feed_m_s for u in unit], yaw_sp)
+            else:
+                v = [k * (t - h) for t, h in zip(target_ned, here_ned, strict=True)]
+                v_h = math.hypot(v[0], v[1])
+                if v_h > limits.horizontal.speed:
+                    v[0], v[1] = v[0] / v_h * limits.horizontal.speed, v[1] / v_h * limits.horizontal.speed
+                v[2] = min(max(v[2], -limits.up.speed), limits.down.speed)
+                await self._send_velocity(v[0], v[1], v[2], yaw_sp)
             if not await self._next_position():
                 return False, f"no telemetry for {cfg.telemetry_timeout_s:.1f} s"
 

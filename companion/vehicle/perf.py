@@ -9,10 +9,12 @@ from its parameters), and how many actions ended ``inexact``.
 
 from __future__ import annotations
 
+import asyncio
 import math
 import statistics
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from companion.types import Action, ActionSteps, Pose, commanded_pose, wrap_deg
@@ -50,6 +52,72 @@ def least_time_s(vehicle: MavsdkVehicle, action: Action, steps: ActionSteps) -> 
     origin = Pose(0.0, 0.0, 0.0, 0.0)
     c = commanded_pose(origin, action, steps)
     return vehicle.limits.least_time_s(c.north_m, c.east_m, c.down_m, c.yaw_deg)
+
+
+STALL_OVERSHOOT_M = 1.5
+"""How far past a forward's end a stalled companion may let the vehicle go, by the farthest of the
+estimates (noisy) ``forward_through_a_stall`` watches. The feed-forward bound lets a frozen setpoint
+settle at most the arrival tolerance (1.0 m) past the end; PX4's estimate overshoots a plain 5 m move
+by up to 0.9 m when nothing stalls, and the collision capsule's clearance is 3 m. Velocity setpoints
+went 3.8 m past it on PX4 and 10 m on our SITL autopilot."""
+
+
+@dataclass(frozen=True, slots=True)
+class StallProbe:
+    """What ``forward_through_a_stall`` measured."""
+
+    stalled_s: float
+    """How long the event loop was blocked (wall)."""
+    result: ActionResult
+    farthest_m: float
+    """The farthest the position estimate went along the forward's heading, from its start."""
+
+
+async def forward_through_a_stall(
+    vehicle: MavsdkVehicle, steps: ActionSteps, stall_at_m: float = 1.5, stall_s: float = 1.0
+) -> StallProbe:
+    """Fly one forward (the vehicle in offboard) and block the event loop for ``stall_s`` once the
+    estimate is ``stall_at_m`` along (near cruise speed): a saturated companion, whose setpoint loop
+    stops while MAVSDK keeps re-sending its last setpoint. Watches the estimate until a second after
+    the action."""
+    start = vehicle.pose()
+    axis = (math.cos(math.radians(start.yaw_deg)), math.sin(math.radians(start.yaw_deg)))
+    farthest_m = -math.inf
+    stalled_s = 0.0
+
+    async def watch() -> None:
+        nonlocal farthest_m, stalled_s
+        while True:
+            here = vehicle.pose()
+            along_m = (here.north_m - start.north_m) * axis[0] + (here.east_m - start.east_m) * axis[1]
+            farthest_m = max(farthest_m, along_m)
+            if along_m >= stall_at_m and not stalled_s:
+                t0 = time.monotonic()
+                time.sleep(stall_s)  # noqa: ASYNC251 - the point: the whole event loop blocks, setpoints with it
+                stalled_s = time.monotonic() - t0
+            await asyncio.sleep(0.01)
+
+    watcher = asyncio.create_task(watch())
+    try:
+        result = await vehicle.execute(Action.FORWARD)
+        await asyncio.sleep(1.0)
+    finally:
+        watcher.cancel()
+    return StallProbe(stalled_s, result, farthest_m)
+
+
+async def stall_flight(
+    url: str, config: MavsdkVehicleConfig, steps: ActionSteps, takeoff_m: float = 10.0
+) -> StallProbe:
+    """Connect, take off, enter offboard, ``forward_through_a_stall``, land."""
+    vehicle = MavsdkVehicle(config, steps)
+    async with vehicle.session(url):
+        await vehicle.wait_ready()
+        await vehicle.arm_and_takeoff(takeoff_m)
+        await vehicle.start_offboard()
+        probe = await forward_through_a_stall(vehicle, steps)
+        await vehicle.land()
+    return probe
 
 
 def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, float | int]]:

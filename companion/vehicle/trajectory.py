@@ -1,9 +1,9 @@
 """Rest-to-rest motion profiles limited in speed, acceleration and jerk (the "double S" of robotics).
 
 One discrete action is one such profile along one axis (a 5 m move, a 2 m climb, a 15° turn). The
-MAVSDK vehicle flies it as velocity setpoints, and the same profile's duration is the least time an
-autopilot's own limits allow for the action (``MotionLimits`` from PX4's MPC_* parameters), which the
-``perf px4`` benchmark compares the measured action times against.
+MAVSDK vehicle flies it as position setpoints with a velocity feed-forward, and the same profile's
+duration is the least time an autopilot's own limits allow for the action (``MotionLimits`` from PX4's
+MPC_* parameters), which the ``perf px4`` benchmark compares the measured action times against.
 
     profile = MotionProfile.plan(5.0, MotionLimits(12.0, 3.0, 4.0))
     profile.duration_s            # 3.44 s
@@ -12,6 +12,7 @@ autopilot's own limits allow for the action (``MotionLimits`` from PX4's MPC_* p
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -107,8 +108,11 @@ PX4_LIMIT_DEFAULTS: dict[str, float] = {
     "MPC_ACC_DOWN_MAX": 3.0,
     "MPC_YAWRAUTO_MAX": 60.0,
     "MPC_YAWRAUTO_ACC": 20.0,
+    "MPC_XY_P": 0.95,
+    "MPC_Z_P": 1.0,
 }
-"""PX4's motion-limit parameters and their defaults (PX4 main, 2026; read back from PX4 SITL)."""
+"""PX4's motion-limit parameters and position gains, and their defaults (PX4 main, 2026; read back
+from PX4 SITL)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -123,6 +127,10 @@ class AutopilotLimits:
     """MPC_Z_VEL_MAX_DN, MPC_ACC_DOWN_MAX, MPC_JERK_AUTO."""
     yaw: MotionLimits
     """MPC_YAWRAUTO_MAX (deg/s), MPC_YAWRAUTO_ACC (deg/s^2); no yaw jerk limit."""
+    position_gain_xy_1_s: float
+    """MPC_XY_P: the velocity the autopilot's position loop adds per metre of horizontal error."""
+    position_gain_z_1_s: float
+    """MPC_Z_P: the same vertically."""
     source: dict[str, float]
     """The parameter values these came from."""
 
@@ -136,18 +144,31 @@ class AutopilotLimits:
             up=MotionLimits(p["MPC_Z_VEL_MAX_UP"], p["MPC_ACC_UP_MAX"], jerk),
             down=MotionLimits(p["MPC_Z_VEL_MAX_DN"], p["MPC_ACC_DOWN_MAX"], jerk),
             yaw=MotionLimits(p["MPC_YAWRAUTO_MAX"], p["MPC_YAWRAUTO_ACC"]),
+            position_gain_xy_1_s=p["MPC_XY_P"],
+            position_gain_z_1_s=p["MPC_Z_P"],
             source=p,
         )
 
     def scaled(self, fraction: float, max_horizontal_speed: float = math.inf) -> AutopilotLimits:
-        """Every limit times ``fraction``; the horizontal speed also capped."""
+        """Every limit times ``fraction``; the horizontal speed also capped (the gains stay)."""
 
         def s(m: MotionLimits, cap: float = math.inf) -> MotionLimits:
             return MotionLimits(min(m.speed * fraction, cap), m.acceleration * fraction, m.jerk * fraction)
 
-        return AutopilotLimits(
-            s(self.horizontal, max_horizontal_speed), s(self.up), s(self.down), s(self.yaw), self.source
+        return dataclasses.replace(
+            self,
+            horizontal=s(self.horizontal, max_horizontal_speed),
+            up=s(self.up),
+            down=s(self.down),
+            yaw=s(self.yaw),
         )
+
+    def gain_along_1_s(self, unit_ned: tuple[float, float, float]) -> float:
+        """The position loop's gain along a unit direction: a reference held still at ``p`` with a
+        feed-forward ``v`` along it settles ``v / gain`` beyond ``p`` along it (per axis
+        ``v_i / K_i``, K = MPC_XY_P horizontally and MPC_Z_P vertically)."""
+        horizontal2 = unit_ned[0] ** 2 + unit_ned[1] ** 2
+        return 1.0 / (horizontal2 / self.position_gain_xy_1_s + unit_ned[2] ** 2 / self.position_gain_z_1_s)
 
     def line(self, horizontal_m: float, down_m: float) -> MotionLimits:
         """The limits of a straight motion: the vertical ones when it is mostly vertical."""

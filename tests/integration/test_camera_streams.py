@@ -152,10 +152,10 @@ def test_rgbd_streams_fly_the_demo_episode_to_a_verified_stop(tmp_path: Path) ->
     assert summary["runner"] == "fly" and summary["cameras"] == "opencv"
     assert summary["episode_id"] == episode_at(DEMO_EPISODE_INDEX).episode_id
     assert summary["collisions"] == 0 and summary["fence_breaches"] == 0 and summary["landing"] == "landed"
-    # A stop verified through the streamed views, not always at the target: in 1 run of 8 (and 3 of
-    # 13 with the position setpoints of d9e8b93), on 2026-12-24, the realistic observer's claim on a
-    # look-alike about 28 m from the target was verified on the path that run's wall-clock timing
-    # gave it. Success rates are the benchmark's to measure.
+    # A verified stop through the streamed views, not always at the target: in 1 run of 8 with the
+    # vehicle's velocity loop of before and 3 of 13 with today's setpoints (2026-12-24), the
+    # realistic observer's claim on a look-alike about 28 m from the target was verified, where the
+    # flight's wall-clock timing had taken it past that; success rates are the benchmark's to measure.
     assert summary["termination"] == "stop", out
     missing = [e for e in jsonl(flight / "events.jsonl") if e["kind"] == "view_missing"]
     assert len(missing) <= summary["decisions"], missing  # the streams kept up

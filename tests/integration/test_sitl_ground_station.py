@@ -43,20 +43,10 @@ pytestmark = [pytest.mark.sitl, pytest.mark.mqtt, pytest.mark.slow]
 
 EPISODE_INDEX = 0
 SPEED = 3.0
-"""Slower than the flight tests' 5x, and with a wider collision margin (``ground_mission``): these
-flights share two cores with a broker, a ground client and Chromium. Loaded so, the companion's velocity
-loop lags in sim time; twice (2026-12-22, episode 0, step 4, at 5x and at 3x) it overshot a 5 m forward
-by 1.8 and 3.4 m into a building the safety check had cleared with its default 3 m clearance (the building
-8 m ahead). These tests are about the ground link; the lag itself is an open defect of the vehicle."""
-GROUND_MARGIN_M = 3.0
-"""``collision_margin_m`` of these flights (default 1.5): blocks that forward, 8 m short of the wall."""
-
-
-def ground_mission(path: Path, max_actions: int, **sections: Any) -> Path:
-    """``write_mission`` with the ground tests' collision margin."""
-    return write_mission(
-        path, max_actions, method={"execution": {"collision_margin_m": GROUND_MARGIN_M}}, **sections
-    )
+"""Slower than the flight tests' 5x: these flights share two cores with a broker, a ground client and
+Chromium. (Loaded so, the companion's velocity loop once lagged in sim time and overshot a cleared 5 m
+forward by 3.4 m towards a building, at 3x; actions now fly position setpoints that the autopilot
+closes itself, ``tests/sitl``'s stall test, and these flights use the default collision margin.)"""
 
 
 COMPLETED = {"success", "failure", "stopped"}
@@ -131,7 +121,7 @@ def test_a_broker_outage_mid_flight_loses_no_events_and_the_mission_completes(
     own_broker: MosquittoBroker, link: LinkConfig, tmp_path: Path
 ) -> None:
     # The publisher's reconnect backoff capped low, so the flight is back on the broker soon after it is.
-    mission = ground_mission(
+    mission = write_mission(
         tmp_path / "m.yaml",
         max_actions=24,
         extra={"telemetry": {"publisher": {"reconnect_max_s": 1.0}}},
@@ -283,7 +273,7 @@ def test_the_gcs_page_shows_a_live_sitl_flight_moving(
     broker: MosquittoBroker | ExternalBroker, link: LinkConfig, tmp_path: Path
 ) -> None:
     assert CHROMIUM is not None
-    mission = ground_mission(tmp_path / "m.yaml", max_actions=PAGE_ACTIONS)
+    mission = write_mission(tmp_path / "m.yaml", max_actions=PAGE_ACTIONS)
     out_dir = tmp_path / "out"
 
     async def scenario() -> dict[str, Any]:
@@ -362,7 +352,7 @@ def test_the_gcs_page_shows_a_live_sitl_flight_moving(
 def test_the_ground_sees_the_take_off_and_the_landing_as_they_happen(
     link: LinkConfig, tmp_path: Path
 ) -> None:
-    mission = ground_mission(tmp_path / "m.yaml", max_actions=2)
+    mission = write_mission(tmp_path / "m.yaml", max_actions=2)
     wall_minus_monotonic_s = time.time() - time.monotonic()
 
     async def scenario() -> tuple[int | None, str, Collector]:

@@ -18,7 +18,7 @@ from companion.geometry import local_ne_to_global
 from companion.safety.geofence import Geofence
 from companion.types import ActionSteps
 from companion.vehicle.mavsdk_vehicle import MavsdkVehicle, MavsdkVehicleConfig
-from companion.vehicle.perf import ROUND, action_errors
+from companion.vehicle.perf import ROUND, STALL_OVERSHOOT_M, action_errors, stall_flight
 from sim.px4sih import Px4Sih
 
 from .conftest import GcsListener, free_instance, px4_root
@@ -86,3 +86,19 @@ def test_px4_sih_removes_only_the_working_folder_it_made(tmp_path: Path) -> None
         time.sleep(0.5)
         assert kept.running
     assert (given / "px4.log").is_file()
+
+
+def test_a_stalled_companion_does_not_carry_px4_past_the_commanded_end(
+    px4: Callable[..., Px4Sih], gcs: Callable[[int], GcsListener]
+) -> None:
+    """The companion's event loop blocks for 1 s in the middle of a forward (2 s of PX4's time at 2x)
+    while MAVSDK re-sends the last setpoint: PX4 must stop near the commanded end (on the
+    velocity setpoints of before it flew on to 8.8 m along a 5 m forward)."""
+    sim = px4(speed=2.0)
+    gcs(sim.sysid)
+    steps = ActionSteps()
+    probe = asyncio.run(stall_flight(sim.url, MavsdkVehicleConfig(), steps))
+    print(f"\n{probe}")
+    assert probe.stalled_s >= 0.95
+    assert probe.result.completed, probe.result.note
+    assert probe.farthest_m <= steps.horizontal_m + STALL_OVERSHOOT_M, probe

@@ -13,6 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from companion.types import Action, ActionSteps
 from companion.vehicle.base import ActionResult
 from companion.vehicle.mavsdk_vehicle import MavsdkVehicle, MavsdkVehicleConfig
+from companion.vehicle.perf import STALL_OVERSHOOT_M, stall_flight
 from sim.autopilot.flight import FlightMode, px4_custom_mode
 
 from .helpers import RawGcs, Sitl
@@ -81,6 +82,23 @@ def test_fly_every_action_then_land(
     assert abs(by_action[Action.ASCEND].commanded.down_m - by_action[Action.ASCEND].achieved.down_m) < 0.5
     assert held_mode == "HOLD"
     assert not failsafe
+
+
+@pytest.mark.slow
+def test_a_stalled_companion_does_not_carry_the_vehicle_past_the_commanded_end(
+    start_sitl: Callable[..., Sitl], vehicle_config: MavsdkVehicleConfig
+) -> None:
+    """The companion's event loop blocks for 1 s in the middle of a forward: 3 s of autopilot time at
+    3x, as on a saturated machine (CI, where a forward overshot 3.4 m into a wall). MAVSDK keeps
+    re-sending the last setpoint meanwhile; the vehicle must stop near the commanded end, not
+    fly on (velocity setpoints carried it to 15 m along a 5 m forward)."""
+    sitl = start_sitl(speed=3.0)
+    steps = ActionSteps()
+    probe = asyncio.run(stall_flight(sitl.url, vehicle_config, steps, takeoff_m=6.0))
+    print(f"\n{probe}")
+    assert probe.stalled_s >= 0.95
+    assert probe.result.completed, probe.result.note
+    assert probe.farthest_m <= steps.horizontal_m + STALL_OVERSHOOT_M, probe
 
 
 @pytest.mark.slow
