@@ -118,21 +118,25 @@ class Px4Sih:
             self._made_workdir = True
         args += ["--workdir", str(self.workdir)]
         try:
-            try:
-                done = subprocess.run(args, capture_output=True, text=True, timeout=30, check=False)
-            except (OSError, subprocess.TimeoutExpired) as err:
-                raise Px4SihError(f"{script}: {err}") from None
-            lines = done.stdout.strip().splitlines()
-            if done.returncode != 0 or not lines or not lines[-1].strip().isdigit():
-                raise Px4SihError(f"{script} failed (exit {done.returncode}): {done.stderr.strip()[-800:]}")
-            self.pid = int(lines[-1])
-            if ready_wait_s > 0:
-                time.sleep(ready_wait_s)
-            if not self.running:
-                raise Px4SihError(f"PX4 exited right after its start; its log:\n{self.log()[-2000:]}")
+            self._launch(script, args, ready_wait_s)
         except Px4SihError:
             self.stop()  # a failed start leaves neither a process nor its folder behind
             raise
+
+    def _launch(self, script: Path, args: list[str], ready_wait_s: float) -> None:
+        """Run the start script and keep PX4's process id; Px4SihError if PX4 is not running after."""
+        try:
+            done = subprocess.run(args, capture_output=True, text=True, timeout=30, check=False)
+        except (OSError, subprocess.TimeoutExpired) as err:
+            raise Px4SihError(f"{script}: {err}") from None
+        lines = done.stdout.strip().splitlines()
+        if done.returncode != 0 or not lines or not lines[-1].strip().isdigit():
+            raise Px4SihError(f"{script} failed (exit {done.returncode}): {done.stderr.strip()[-800:]}")
+        self.pid = int(lines[-1])
+        if ready_wait_s > 0:
+            time.sleep(ready_wait_s)
+        if not self.running:
+            raise Px4SihError(f"PX4 exited right after its start; its log:\n{self.log()[-2000:]}")
 
     @property
     def running(self) -> bool:
