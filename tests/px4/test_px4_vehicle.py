@@ -7,6 +7,7 @@ failsafes are the ones a user flies.
 from __future__ import annotations
 
 import asyncio
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -19,7 +20,7 @@ from companion.safety.geofence import Geofence
 from companion.types import ActionSteps
 from companion.vehicle.mavsdk_vehicle import MavsdkVehicle, MavsdkVehicleConfig
 from companion.vehicle.perf import ROUND, STALL_OVERSHOOT_M, action_errors, stall_flight
-from sim.px4sih import Px4Sih
+from sim.px4sih import Px4Sih, Px4SihError
 
 from .conftest import GcsListener, free_instance, px4_root
 
@@ -86,6 +87,21 @@ def test_px4_sih_removes_only_the_working_folder_it_made(tmp_path: Path) -> None
         time.sleep(0.5)
         assert kept.running
     assert (given / "px4.log").is_file()
+
+
+def test_a_failed_px4_start_leaves_no_working_folder(tmp_path: Path) -> None:
+    """A start script that fails (here one that exits at once): the error names it, nothing is left."""
+    root = tmp_path / "px4-sih"
+    (root / "bin").mkdir(parents=True)
+    script = root / "px4-sih"
+    script.write_text("#!/bin/sh\necho 'no SIH airframe' >&2\nexit 3\n", encoding="utf-8")
+    script.chmod(0o755)
+    sim = Px4Sih(root, instance=free_instance())
+    before = set(Path(tempfile.gettempdir()).glob(f"px4-sih-{sim.instance}.*"))
+    with pytest.raises(Px4SihError, match=r"failed \(exit 3\): no SIH airframe"):
+        sim.start()
+    assert sim.workdir is None and sim.pid is None
+    assert set(Path(tempfile.gettempdir()).glob(f"px4-sih-{sim.instance}.*")) == before
 
 
 def test_a_stalled_companion_does_not_carry_px4_past_the_commanded_end(
