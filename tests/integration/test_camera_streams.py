@@ -29,19 +29,22 @@ import pytest
 
 from companion.cameras.config import OpenCvCamerasConfig
 from companion.cameras.rig import OpenCvCameraRig
-from companion.config import MissionConfig
+from companion.config import MissionConfig, load_mission
 from companion.types import VIEW_NAMES, Pose
 from sim.camera_stream import READY_MARK
 from sim.sitl import DEMO_EPISODE_INDEX, SitlProcess, autopilot_scene_args, free_udp_port, place_episode
 from sim.sitl import split_episode as episode_at
 
-from .test_sitl_flights import aerobelief, assert_flight_dir, jsonl, only_flight_dir, write_mission
+from .test_sitl_flights import REPO, aerobelief, assert_flight_dir, jsonl, only_flight_dir, write_mission
 
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 
 SPEED = 3.0
 """Camera latency is wall time: the slower the autopilot runs, the less flight it spans."""
-FLIGHT_TIMEOUT_S = 110
+FLIGHT_TIMEOUT_S = 260
+"""Room for the demo mission's 150 actions: a streamed flight took 84 s for 60 (2026-12-25)."""
+DEMO_ACTIONS = load_mission(REPO / "mission_configs" / "demo.yaml").actions.max_actions
+"""As many as ``make demo`` has: with 60, 1 streamed flight in 22 ran out of them searching."""
 DEPTH_SCALE_M = 0.002
 """2 mm units: the cameras' 100 m range fits in 16 bits (millimetres saturate at 65.5 m)."""
 
@@ -146,7 +149,9 @@ def fly(tmp_path: Path, autopilot: SitlProcess, mission: Path) -> tuple[str, Pat
 
 def test_rgbd_streams_fly_the_demo_episode_to_a_verified_stop(tmp_path: Path) -> None:
     with streamed_sitl(tmp_path, DEMO_EPISODE_INDEX) as (autopilot, streams):
-        mission = stream_mission(tmp_path / "rgbd.yaml", streams, DEMO_EPISODE_INDEX, 60, {"source": "rgbd"})
+        mission = stream_mission(
+            tmp_path / "rgbd.yaml", streams, DEMO_EPISODE_INDEX, DEMO_ACTIONS, {"source": "rgbd"}
+        )
         out, flight = fly(tmp_path, autopilot, mission)
     summary = assert_flight_dir(flight)
     assert summary["runner"] == "fly" and summary["cameras"] == "opencv"
