@@ -76,7 +76,14 @@ class MavsdkVehicleConfig(StrictModel):
     """Health, home and position must be good within this."""
     takeoff_timeout_s: float = Field(60.0, gt=0)
     takeoff_altitude_tolerance_m: float = Field(0.2, gt=0)
-    """Take-off is done within this of the requested altitude."""
+    """Take-off is done within this of the requested altitude (above the local origin)."""
+    takeoff_completion_margin_m: float = Field(1.0, gt=0)
+    """Take-off is also done when the autopilot ended it itself (TAKEOFF, then HOLD in the air, still)
+    within this of the requested altitude. PX4 ends a take-off within NAV_MC_ALT_RAD (0.8 m) of a target
+    it sets above home in the global frame, and holds that: on SIH the local hover after a 10 m take-off
+    sat at 9.89-10.75 m (16 runs, 2026-12-25), and in one CI run below 9.8 m for 60 s."""
+    takeoff_still_m_s: float = Field(0.3, gt=0)
+    """Vertical speed below which a vehicle in HOLD after its take-off counts as still."""
     land_timeout_s: float = Field(120.0, gt=0)
     mode_change_timeout_s: float = Field(5.0, gt=0)
     """A requested flight mode must show in the heartbeat within this."""
@@ -181,6 +188,23 @@ class _Telemetry:
     flight_mode: FlightMode = FlightMode.UNKNOWN
     health_ok: bool = False
     home: GeoPoint | None = None
+
+
+def takeoff_complete(
+    t: _Telemetry, altitude_m: float, seen_takeoff: bool, config: MavsdkVehicleConfig
+) -> bool:
+    """Whether a take-off to ``altitude_m`` is over: the vehicle reached it (within the tolerance), or
+    the autopilot ended its TAKEOFF mode (``seen_takeoff``) and holds still in the air near it."""
+    above_m = -t.down_m
+    if above_m >= altitude_m - config.takeoff_altitude_tolerance_m:
+        return True
+    return (
+        seen_takeoff
+        and t.in_air
+        and t.flight_mode == FlightMode.HOLD
+        and abs(t.v_down_m_s) < config.takeoff_still_m_s
+        and above_m >= altitude_m - config.takeoff_completion_margin_m
+    )
 
 
 class _Arrival:
@@ -569,7 +593,11 @@ class MavsdkVehicle:
                         raise VehicleError(f"{what}: {self.crash_text}")
                     await self._next_update()
         except TimeoutError:
-            raise VehicleError(f"{what}: not within {timeout_s:.0f} s (mode {self.flight_mode})") from None
+            t = self._t
+            raise VehicleError(
+                f"{what}: not within {timeout_s:.0f} s (mode {self.flight_mode}, "
+                f"{-t.down_m:.2f} m above the origin, in air {t.in_air})"
+            ) from None
 
     # ------------------------------------------------------------------ parameters and geofence
 
@@ -609,15 +637,18 @@ class MavsdkVehicle:
         self._need_monitor()
         action, *_ = self._need()
         cfg = self.config
+        seen_takeoff = False
+
+        def done() -> bool:
+            nonlocal seen_takeoff
+            seen_takeoff = seen_takeoff or self._t.flight_mode == FlightMode.TAKEOFF
+            return takeoff_complete(self._t, altitude_m, seen_takeoff, cfg)
+
         try:
             await self._call("set take-off altitude", lambda: action.set_takeoff_altitude(altitude_m))
             await self._call("arm", action.arm)
             await self._call("take off", action.takeoff)
-            await self.wait_for(
-                "take-off",
-                lambda: -self._t.down_m >= altitude_m - cfg.takeoff_altitude_tolerance_m,
-                cfg.takeoff_timeout_s,
-            )
+            await self.wait_for("take-off", done, cfg.takeoff_timeout_s)
         except VehicleError:
             if not self._t.in_air:
                 with contextlib.suppress(VehicleError):
