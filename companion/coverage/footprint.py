@@ -14,6 +14,7 @@ Footprints are polygons in world (north, east); ``rasterise`` fills them on a ``
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -164,18 +165,62 @@ def horizontal_footprint(
     the last one. Views of one image size are processed as one batch; every run of adjacent seen
     columns gives one polygon.
     """
+    return _horizontal_columns(samples, ground_down_m, config).footprint(config.horizontal_range_m)
+
+
+@dataclass(frozen=True, slots=True)
+class _Columns:
+    """What F^h needs of one batch of level views, per (view, image column), before the range cap:
+    everything but the cap, so that footprints that differ only in ``horizontal_range_m`` (the agent's,
+    bounded by its target's size, and the benchmark's metric one) share it."""
+
+    origin: FloatArray
+    azimuth: FloatArray
+    near: FloatArray
+    """Nearest return."""
+    far_ground: FloatArray
+    """Farthest ground return (0 without one)."""
+    first_occluder: FloatArray
+    last_occluder: FloatArray
+    """Last occluder before the farthest ground return (-inf without one)."""
+    beyond_near: FloatArray
+    """First ground return beyond the last occluder."""
+
+    def fans(self, range_m: float) -> list[FloatArray]:
+        """Fan polygons with the range cap; ground between two occluders is dropped (F^h errs
+        towards less)."""
+        reach = np.minimum(self.far_ground, range_m)
+        before_far = np.minimum(reach, self.first_occluder)
+        beyond = np.isfinite(self.last_occluder)
+        polys: list[FloatArray] = []
+        for v in range(len(self.origin)):
+            o, a = self.origin[v], self.azimuth[v]
+            polys += _fans(o, a, self.near[v], before_far[v], before_far[v] > self.near[v])
+            polys += _fans(o, a, self.beyond_near[v], reach[v], beyond[v] & (reach[v] > self.beyond_near[v]))
+        return polys
+
+
+@dataclass(frozen=True, slots=True)
+class _HorizontalColumns:
+    """The ``_Columns`` of every image size among the level views."""
+
+    groups: tuple[_Columns, ...]
+
+    def footprint(self, range_m: float) -> Footprint:
+        return Footprint(fill=tuple(p for group in self.groups for p in group.fans(range_m)))
+
+
+def _horizontal_columns(
+    samples: Sequence[DepthSamples], ground_down_m: float, config: FootprintConfig
+) -> _HorizontalColumns:
     groups: dict[tuple[int, ...], list[DepthSamples]] = {}
     for s in samples:
         groups.setdefault(s.points.shape, []).append(s)
-    return Footprint(
-        fill=tuple(p for group in groups.values() for p in _column_fans(group, ground_down_m, config))
-    )
+    return _HorizontalColumns(tuple(_columns(g, ground_down_m, config) for g in groups.values()))
 
 
-def _column_fans(
-    group: list[DepthSamples], ground_down_m: float, config: FootprintConfig
-) -> list[FloatArray]:
-    """Fan polygons of one batch; ground between two occluders is dropped (F^h errs towards less)."""
+def _columns(group: list[DepthSamples], ground_down_m: float, config: FootprintConfig) -> _Columns:
+    """The per-column ranges of one batch of views of one image size."""
     pts = np.stack([s.points for s in group])  # (view, row, column, 3)
     hit = np.stack([s.hit for s in group])
     origin = np.stack([s.frame.tf_camera_to_world[:2, 3] for s in group])
@@ -185,23 +230,19 @@ def _column_fans(
     occluder = hit & (height_m > config.ground_tolerance_m + config.ground_slope * dist)
     ground = hit & ~occluder
     far_ground = np.where(ground, dist, 0.0).max(axis=1)
-    reach = np.minimum(far_ground, config.horizontal_range_m)
-    near = np.where(hit, dist, np.inf).min(axis=1)
-    first_occluder = np.where(occluder, dist, np.inf).min(axis=1)
     last_occluder = np.where(occluder & (dist < far_ground[:, None]), dist, -np.inf).max(axis=1)
-    beyond_near = np.where(ground & (dist > last_occluder[:, None]), dist, np.inf).min(axis=1)
-    before_far = np.minimum(reach, first_occluder)
-    beyond = np.isfinite(last_occluder)
     # A level view's image column lies in one vertical plane: one azimuth per column.
     azimuth = rel[:, rel.shape[1] // 2]
     azimuth = azimuth / np.maximum(np.linalg.norm(azimuth, axis=-1, keepdims=True), np.finfo(float).tiny)
-    polys: list[FloatArray] = []
-    for v in range(len(group)):
-        polys += _fans(origin[v], azimuth[v], near[v], before_far[v], before_far[v] > near[v])
-        polys += _fans(
-            origin[v], azimuth[v], beyond_near[v], reach[v], beyond[v] & (reach[v] > beyond_near[v])
-        )
-    return polys
+    return _Columns(
+        origin=origin,
+        azimuth=azimuth,
+        near=np.where(hit, dist, np.inf).min(axis=1),
+        far_ground=far_ground,
+        first_occluder=np.where(occluder, dist, np.inf).min(axis=1),
+        last_occluder=last_occluder,
+        beyond_near=np.where(ground & (dist > last_occluder[:, None]), dist, np.inf).min(axis=1),
+    )
 
 
 def _fans(
@@ -226,31 +267,43 @@ def footprints(views: ViewSet, config: FootprintConfig) -> tuple[Footprint, Foot
 
     Ground level comes from the downward view, or from the horizontal views when it has no return.
     A second call with the same view set (the same frames) and an equal configuration returns the
-    same footprints: the benchmark's metric quadtree and the agent's integrate the same views.
+    same footprints: the benchmark's metric quadtree and the agent's integrate the same views. A call
+    whose configuration differs only in ``horizontal_range_m`` reuses all but F^h's range cap.
     """
-    global _last_footprints
+    global _last_footprints, _last_shared
     frames = tuple(views.frames.items())
     last = _last_footprints
-    if (
-        last is not None
-        and last[1] == config
-        and len(last[0]) == len(frames)
-        and all(a == b and fa is fb for (a, fa), (b, fb) in zip(last[0], frames, strict=True))
-    ):
+    if last is not None and last[1] == config and _same_frames(last[0], frames):
         return last[2]
-    result = _footprints(views, config)
-    # The entry holds the frames themselves, so no other frame can take their ids while it lives.
+    uncapped = config.model_copy(update={"horizontal_range_m": math.inf})
+    shared = _last_shared
+    if shared is None or shared[1] != uncapped or not _same_frames(shared[0], frames):
+        shared = (frames, uncapped, _shared_parts(views, config))
+        # The entries hold the frames themselves, so no other frame can take their ids while they live.
+        _last_shared = shared
+    f_down, columns = shared[2]
+    result = f_down, (Footprint() if columns is None else columns.footprint(config.horizontal_range_m))
     _last_footprints = (frames, config, result)
     return result
 
 
-_last_footprints: (
-    tuple[tuple[tuple[str, CameraFrame], ...], FootprintConfig, tuple[Footprint, Footprint]] | None
-) = None
+def _same_frames(a: tuple[tuple[str, CameraFrame], ...], b: tuple[tuple[str, CameraFrame], ...]) -> bool:
+    return len(a) == len(b) and all(na == nb and fa is fb for (na, fa), (nb, fb) in zip(a, b, strict=True))
+
+
+_Frames = tuple[tuple[str, CameraFrame], ...]
+_last_footprints: tuple[_Frames, FootprintConfig, tuple[Footprint, Footprint]] | None = None
+_last_shared: tuple[_Frames, FootprintConfig, tuple[Footprint, _HorizontalColumns | None]] | None = None
 
 
 def _footprints(views: ViewSet, config: FootprintConfig) -> tuple[Footprint, Footprint]:
     """``footprints`` without the cache."""
+    f_down, columns = _shared_parts(views, config)
+    return f_down, (Footprint() if columns is None else columns.footprint(config.horizontal_range_m))
+
+
+def _shared_parts(views: ViewSet, config: FootprintConfig) -> tuple[Footprint, _HorizontalColumns | None]:
+    """F^d and F^h's columns before the range cap (None without a ground level)."""
     down_frame = views.frames.get(config.downward_view)
     down = DepthSamples.of(down_frame, config) if down_frame is not None else None
     horizontal = [
@@ -263,5 +316,5 @@ def _footprints(views: ViewSet, config: FootprintConfig) -> tuple[Footprint, Foo
     if ground is None:
         ground = ground_level_down_m(horizontal, config)
     if ground is None:
-        return f_down, Footprint()
-    return f_down, horizontal_footprint(horizontal, ground, config)
+        return f_down, None
+    return f_down, _horizontal_columns(horizontal, ground, config)
