@@ -107,4 +107,12 @@ def test_footprints_of_the_same_frames_are_shared_and_of_new_frames_recomputed()
     assert not np.array_equal(cached[1].rasterise(GRID), footprints(first, CFG)[1].rasterise(GRID))
     # Another configuration is another answer, not the cached one.
     shorter = FootprintConfig(horizontal_range_m=CFG.horizontal_range_m / 2)
-    assert footprints(moved, shorter)[1].rasterise(GRID).sum() < cached[1].rasterise(GRID).sum()
+    cached = footprints(moved, CFG)
+    capped = footprints(moved, shorter)  # F^d and the column ranges shared with the call above
+    assert capped[0] is cached[0]
+    assert capped[1].rasterise(GRID).sum() < cached[1].rasterise(GRID).sum()
+    for a, b in zip(capped, fp._footprints(moved, shorter), strict=True):
+        assert np.array_equal(a.rasterise(GRID), b.rasterise(GRID))
+    # Any other difference computes everything anew.
+    stricter = FootprintConfig(ground_tolerance_m=CFG.ground_tolerance_m / 2)
+    assert footprints(moved, stricter)[0] is not cached[0]
