@@ -76,7 +76,8 @@ class MavsdkVehicleConfig(StrictModel):
     """Health, home and position must be good within this."""
     takeoff_timeout_s: float = Field(60.0, gt=0)
     takeoff_altitude_tolerance_m: float = Field(0.2, gt=0)
-    """Take-off is done within this of the requested altitude (above the local origin)."""
+    """Take-off is done within this of the requested altitude (above the local origin), once the
+    autopilot has left its TAKEOFF mode (``takeoff_complete``)."""
     takeoff_completion_margin_m: float = Field(1.0, gt=0)
     """Take-off is also done when the autopilot ended it itself (TAKEOFF, then HOLD in the air, still)
     within this of the requested altitude. PX4 ends a take-off within NAV_MC_ALT_RAD (0.8 m) of a target
@@ -193,8 +194,15 @@ class _Telemetry:
 def takeoff_complete(
     t: _Telemetry, altitude_m: float, seen_takeoff: bool, config: MavsdkVehicleConfig
 ) -> bool:
-    """Whether a take-off to ``altitude_m`` is over: the vehicle reached it (within the tolerance), or
-    the autopilot ended its TAKEOFF mode (``seen_takeoff``) and holds still in the air near it."""
+    """Whether a take-off to ``altitude_m`` is over: the autopilot is out of its TAKEOFF mode, and the
+    vehicle reached the altitude (within the tolerance) or, after that TAKEOFF (``seen_takeoff``), holds
+    still in the air near it.
+
+    Never during TAKEOFF: PX4's commander switches a take-off that has just finished to Hold, over a
+    mode request taken while it was still on (a CI run asked for offboard once past 9.8 m, got the
+    acknowledgement, and stayed in Hold)."""
+    if t.flight_mode == FlightMode.TAKEOFF:
+        return False
     above_m = -t.down_m
     if above_m >= altitude_m - config.takeoff_altitude_tolerance_m:
         return True
