@@ -281,8 +281,7 @@ def footprints(views: ViewSet, config: FootprintConfig) -> tuple[Footprint, Foot
         shared = (frames, uncapped, _shared_parts(views, config))
         # The entries hold the frames themselves, so no other frame can take their ids while they live.
         _last_shared = shared
-    f_down, columns = shared[2]
-    result = f_down, (Footprint() if columns is None else columns.footprint(config.horizontal_range_m))
+    result = _capped(shared[2], config.horizontal_range_m)
     _last_footprints = (frames, config, result)
     return result
 
@@ -292,17 +291,24 @@ def _same_frames(a: tuple[tuple[str, CameraFrame], ...], b: tuple[tuple[str, Cam
 
 
 _Frames = tuple[tuple[str, CameraFrame], ...]
+_Parts = tuple[Footprint, _HorizontalColumns | None]
+"""F^d and F^h's columns before the range cap (None without a ground level)."""
 _last_footprints: tuple[_Frames, FootprintConfig, tuple[Footprint, Footprint]] | None = None
-_last_shared: tuple[_Frames, FootprintConfig, tuple[Footprint, _HorizontalColumns | None]] | None = None
+_last_shared: tuple[_Frames, FootprintConfig, _Parts] | None = None
 
 
 def _footprints(views: ViewSet, config: FootprintConfig) -> tuple[Footprint, Footprint]:
     """``footprints`` without the cache."""
-    f_down, columns = _shared_parts(views, config)
-    return f_down, (Footprint() if columns is None else columns.footprint(config.horizontal_range_m))
+    return _capped(_shared_parts(views, config), config.horizontal_range_m)
 
 
-def _shared_parts(views: ViewSet, config: FootprintConfig) -> tuple[Footprint, _HorizontalColumns | None]:
+def _capped(parts: _Parts, range_m: float) -> tuple[Footprint, Footprint]:
+    """(F^d, F^h) from ``_shared_parts``, F^h capped at ``range_m``."""
+    f_down, columns = parts
+    return f_down, (Footprint() if columns is None else columns.footprint(range_m))
+
+
+def _shared_parts(views: ViewSet, config: FootprintConfig) -> _Parts:
     """F^d and F^h's columns before the range cap (None without a ground level)."""
     down_frame = views.frames.get(config.downward_view)
     down = DepthSamples.of(down_frame, config) if down_frame is not None else None
