@@ -125,6 +125,8 @@ _WORLD_RAYS_CACHE_BYTES = 32 << 20
 """Memory for rotated ray grids: gimbal-stabilised cameras turned in fixed yaw steps repeat their
 rotations (24 headings x 4 cameras at the strides of the shield and the footprints take about 17 MiB)."""
 _world_rays: dict[tuple[CameraIntrinsics, int, bytes], FloatArray] = {}
+_world_rays_bytes = 0
+"""Bytes held by ``_world_rays`` (kept, not summed per insertion: the cache holds hundreds of grids)."""
 _world_rays_lock = threading.Lock()
 """The agent's thread and the caller's (the benchmark's metric quadtree) both fill the cache."""
 
@@ -144,10 +146,14 @@ def world_rays(frame: CameraFrame, stride: int = 1) -> FloatArray:
             np.moveaxis(unit_rays(frame.depth_intrinsics)[::stride, ::stride] @ rot.T, -1, 0)
         )
         rays.setflags(write=False)
+        global _world_rays_bytes
         with _world_rays_lock:
+            old = _world_rays.pop(key, None)
             _world_rays[key] = rays
-            while sum(r.nbytes for r in _world_rays.values()) > _WORLD_RAYS_CACHE_BYTES:
-                del _world_rays[next(iter(_world_rays))]  # oldest first: dicts keep insertion order
+            _world_rays_bytes += rays.nbytes - (0 if old is None else old.nbytes)
+            while _world_rays_bytes > _WORLD_RAYS_CACHE_BYTES:
+                # Oldest first: dicts keep insertion order.
+                _world_rays_bytes -= _world_rays.pop(next(iter(_world_rays))).nbytes
     return rays
 
 

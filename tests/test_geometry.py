@@ -43,3 +43,4 @@ def test_the_ray_cache_stays_within_its_memory_bound() -> None:
             geometry.world_rays(frame, 1)
     held = sum(r.nbytes for r in geometry._world_rays.values())
     assert 0 < held <= geometry._WORLD_RAYS_CACHE_BYTES
+    assert geometry._world_rays_bytes == held  # the running count the eviction goes by

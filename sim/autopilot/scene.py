@@ -65,7 +65,7 @@ class SceneObstacles:
         r = cfg.vehicle_radius_m
         if self.collider.point_clear(n, e, -up, r):
             return False
-        above_terrain_m = up - float(self.scene.ground_up_m(n, e))
+        above_terrain_m = up - self.scene.ground_up_at(n, e)
         # Not clear: a primitive if the sphere is off the terrain, else terrain (only a crash in flight).
         return above_terrain_m > r or self.flying()
 

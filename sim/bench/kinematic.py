@@ -33,7 +33,7 @@ class KinematicVehicle:
         return self._t_us
 
     def _agl(self, pose: Pose) -> float:
-        return pose.up_m - float(self.scene.ground_up_m(pose.north_m, pose.east_m))
+        return pose.up_m - self.scene.ground_up_at(pose.north_m, pose.east_m)
 
     async def state(self) -> VehicleState:
         return VehicleState(self._pose, self._t_us, self._agl(self._pose), collided=self._collided)

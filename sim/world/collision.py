@@ -223,7 +223,7 @@ class SceneCollider:
             north_m - radius_m, north_m + radius_m, east_m - radius_m, east_m + radius_m
         )
         near_ground = up - radius_m <= self._ground_top(cells)
-        if near_ground and up - float(self.scene.ground_up_m(north_m, east_m)) <= radius_m:
+        if near_ground and up - self.scene.ground_up_at(north_m, east_m) <= radius_m:
             return False
         idx = self._candidates(cells)
         if idx.size:

@@ -15,6 +15,7 @@ import base64
 import gzip
 import io
 import json
+import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
@@ -193,6 +194,23 @@ class Scene:
         ja, jb = np.clip(j0, 0, cols - 1), np.clip(j0 + 1, 0, cols - 1)
         h00, h01 = heights[ia, ja].astype(np.float64), heights[ia, jb].astype(np.float64)
         h10, h11 = heights[ib, ja].astype(np.float64), heights[ib, jb].astype(np.float64)
+        return (h00 * (1 - fj) + h01 * fj) * (1 - fi) + (h10 * (1 - fj) + h11 * fj) * fi
+
+    def ground_up_at(self, north_m: float, east_m: float) -> float:
+        """``ground_up_m`` of one point in plain floats: the same IEEE operations in the same order,
+        so the same bits, without numpy's per-call cost on 0-d arrays (the vehicle asks every step)."""
+        t = self.terrain
+        heights = t.heights_up_m
+        rows, cols = heights.shape
+        cell = t.cell_m
+        i0 = math.floor((north_m - 0.5 * cell - t.origin_north_m) / cell)
+        j0 = math.floor((east_m - 0.5 * cell - t.origin_east_m) / cell)
+        fi = min(max((north_m - (t.origin_north_m + (i0 + 0.5) * cell)) / cell, 0.0), 1.0)
+        fj = min(max((east_m - (t.origin_east_m + (j0 + 0.5) * cell)) / cell, 0.0), 1.0)
+        ia, ib = min(max(i0, 0), rows - 1), min(max(i0 + 1, 0), rows - 1)
+        ja, jb = min(max(j0, 0), cols - 1), min(max(j0 + 1, 0), cols - 1)
+        h00, h01 = float(heights[ia, ja]), float(heights[ia, jb])
+        h10, h11 = float(heights[ib, ja]), float(heights[ib, jb])
         return (h00 * (1 - fj) + h01 * fj) * (1 - fi) + (h10 * (1 - fj) + h11 * fj) * fi
 
     def object(self, object_id: int) -> SceneObject:

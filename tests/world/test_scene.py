@@ -86,3 +86,19 @@ def test_object_lookup() -> None:
     assert shuffled.object(some.object_id) is some
     with pytest.raises(KeyError):
         scene.object(1)
+
+
+def test_ground_at_one_point_is_the_vectorised_ground_bit_for_bit() -> None:
+    scene = generate_scene(3, None)
+    t = scene.terrain
+    rng = np.random.default_rng(3)
+    reach_m = 1.3 * scene.half_extent_m  # outside the terrain too, where the edge cells are clamped
+    points = [tuple(p) for p in rng.uniform(-reach_m, reach_m, (5000, 2))]
+    # Cell centres and borders, where the interpolation weights are exactly 0, 1/2 or 1.
+    points += [
+        (t.origin_north_m + 0.5 * i * t.cell_m, t.origin_east_m + 0.5 * j * t.cell_m)
+        for i in range(-2, 6)
+        for j in range(-2, 6)
+    ]
+    for north_m, east_m in points:
+        assert scene.ground_up_at(north_m, east_m) == float(scene.ground_up_m(north_m, east_m))
