@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import threading
 from abc import ABC, abstractmethod
+from collections import OrderedDict
 from dataclasses import dataclass
 from types import TracebackType
 
@@ -20,7 +22,8 @@ F64 = npt.NDArray[np.float64]
 
 @dataclass(frozen=True, slots=True)
 class ViewImages:
-    """What a backend produced for one view (arrays owned by the caller)."""
+    """What a backend produced for one view (arrays owned by the caller; read-only once the
+    renderer keeps them for poses met again)."""
 
     rgb: npt.NDArray[np.uint8] | None
     depth_m: npt.NDArray[np.float32]
@@ -50,6 +53,9 @@ class Renderer(ABC):
         self.mesh = mesh
         self.rig = rig
         self.config = config
+        self._views: OrderedDict[bytes, list[ViewImages]] = OrderedDict()
+        """The last ``config.view_cache_sets`` renders by their camera transforms, oldest first."""
+        self._views_lock = threading.Lock()
 
     @property
     def device(self) -> str:
@@ -59,7 +65,7 @@ class Renderer(ABC):
     def render(self, pose: Pose, timestamp_us: int = 0) -> ViewSet:
         """All four views at ``pose``, stamped with ``timestamp_us``."""
         tfs = [tf_camera_to_world(pose, mount) for mount in self.rig.mounts]
-        images = self._render_views(tfs)
+        images = self._cached_views(tfs)
         frames = {
             mount.name: CameraFrame(
                 name=mount.name,
@@ -76,13 +82,42 @@ class Renderer(ABC):
         }
         return ViewSet(pose=pose, frames=frames, timestamp_us=timestamp_us)
 
+    def _cached_views(self, tfs: list[F64]) -> list[ViewImages]:
+        """The images at these camera transforms: kept ones if they were rendered lately, else new
+        ones (kept read-only, since later frames share them)."""
+        size = self.config.view_cache_sets
+        if size == 0:
+            return self._render_views(tfs)
+        key = b"".join(tf.tobytes() for tf in tfs)
+        with self._views_lock:
+            images = self._views.get(key)
+            if images is not None:
+                self._views.move_to_end(key)
+                return images
+        images = self._render_views(tfs)
+        for img in images:
+            for array in (img.rgb, img.depth_m, img.instance_id):
+                if array is not None:
+                    array.setflags(write=False)
+        with self._views_lock:
+            self._views[key] = images
+            while len(self._views) > size:
+                self._views.popitem(last=False)
+        return images
+
     @abstractmethod
     def _render_views(self, tfs: list[F64]) -> list[ViewImages]:
         """One ViewImages per camera-to-world transform, in order."""
 
-    @abstractmethod
     def close(self) -> None:
         """Release backend resources; the renderer cannot render afterwards. Idempotent."""
+        with self._views_lock:
+            self._views.clear()
+        self._close_backend()
+
+    @abstractmethod
+    def _close_backend(self) -> None:
+        """The backend's part of ``close`` (idempotent)."""
 
     def __enter__(self) -> Renderer:
         return self

@@ -95,7 +95,7 @@ class EmbreeRenderer(Renderer):
             raise RuntimeError("renderer is closed")
         return self._scene
 
-    def close(self) -> None:
+    def _close_backend(self) -> None:
         self._scene = None
 
     def _render_views(self, tfs: list[F64]) -> list[ViewImages]:

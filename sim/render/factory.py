@@ -137,6 +137,8 @@ def benchmark_render(
         raise ValueError(f"unknown render passes {sorted(unknown)}; allowed: {', '.join(PASSES)}")
     results: dict[str, Any] = {}
     poses = benchmark_poses(scene)
+    # Every set is rendered: this measures the renderer, not its cache of poses met again.
+    config = (config or RenderConfig()).model_copy(update={"view_cache_sets": 0})
     for backend in backends:
         per_size: dict[str, Any] = {}
         try:

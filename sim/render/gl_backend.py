@@ -509,7 +509,7 @@ class ModernGLRenderer(Renderer):
 
     # -- teardown ----------------------------------------------------------------------------------------
 
-    def close(self) -> None:
+    def _close_backend(self) -> None:
         executor, self._executor = self._executor, None
         if executor is None:
             return

@@ -8,13 +8,15 @@ import os
 
 import cv2
 import numpy as np
+import numpy.typing as npt
 import pytest
 from render_analytic import TinyScene, flat_terrain, frame_rays, ray_plane_up
 
 import sim.render.gl_backend as gl_backend
 from companion.perception.base import CameraRig
 from companion.types import Pose, ViewSet
-from sim.render import GLContextUnavailable, SimCameraRig, benchmark_render, make_renderer
+from sim.render import GLContextUnavailable, RenderConfig, SimCameraRig, benchmark_render, make_renderer
+from sim.render.base import Renderer, ViewImages
 from sim.render.demo import demo_scene, write_sample_frames
 
 pytestmark = pytest.mark.render
@@ -181,3 +183,53 @@ def test_sample_frames_are_written(tmp_path: object) -> None:
     for path in paths:
         img = cv2.imread(str(path))
         assert img is not None and img.shape == (32, 40, 3)
+
+
+def _count_renders(renderer: Renderer) -> list[int]:
+    """Replace ``renderer``'s backend render by one that also notes each call."""
+    calls: list[int] = []
+    inner = renderer._render_views
+
+    def counted(tfs: list[npt.NDArray[np.float64]]) -> list[ViewImages]:
+        calls.append(len(tfs))
+        return inner(tfs)
+
+    renderer._render_views = counted  # type: ignore[method-assign]
+    return calls
+
+
+def test_a_pose_met_again_gives_the_kept_images_with_the_new_timestamp(backend: str) -> None:
+    size = (48, 32)
+    config = RenderConfig(view_cache_sets=2)
+    uncached = config.model_copy(update={"view_cache_sets": 0})
+    with (
+        make_renderer(DEMO, backend, rgb_size=size, depth_size=size, config=config) as renderer,
+        make_renderer(DEMO, backend, rgb_size=size, depth_size=size, config=uncached) as fresh,
+    ):
+        rendered, fresh_rendered = _count_renders(renderer), _count_renders(fresh)
+        first = renderer.render(POSES[0], timestamp_us=1)
+        again = renderer.render(POSES[0], timestamp_us=2)
+        assert len(rendered) == 1
+        want = fresh.render(POSES[0], timestamp_us=2)
+        for name, frame in again.frames.items():
+            assert frame.timestamp_us == 2 and first[name].timestamp_us == 1
+            assert frame.depth_m is first[name].depth_m and frame.instance_id is first[name].instance_id
+            # The same bits as a render of that pose.
+            assert np.array_equal(frame.rgb, want[name].rgb)
+            assert np.array_equal(frame.depth_m, want[name].depth_m)
+            assert np.array_equal(frame.instance_id, want[name].instance_id)
+            with pytest.raises(ValueError, match="read-only"):
+                frame.depth_m[0, 0] = 0.0  # later frames share the arrays
+        # Two sets are kept, the least recently met goes first.
+        renderer.render(POSES[1])
+        renderer.render(POSES[0])
+        renderer.render(POSES[2])  # drops POSES[1]
+        assert len(rendered) == 3
+        renderer.render(POSES[0])
+        renderer.render(POSES[1])
+        assert len(rendered) == 4
+        # Without the cache every render renders.
+        fresh.render(POSES[0])
+        assert len(fresh_rendered) == 2
+    with pytest.raises(RuntimeError, match="closed"):
+        renderer.render(POSES[0])  # a closed renderer keeps nothing
