@@ -291,6 +291,17 @@ class CameraFrame:
     max_range_m: float = 100.0
     instance_id: npt.NDArray[np.int32] | None = None
 
+    def images_key(self) -> tuple[str, bool, int, int, bytes]:
+        """Equal for frames that hold the very same read-only depth and id arrays (not copies) from
+        the same camera pose: the simulator hands out the images it kept for a pose met again in a
+        new frame, with a new timestamp. A frame with writable images is a key of its own (a source
+        could refill a buffer in place). A cache keyed by it holds the frame while the entry lives,
+        so that no other object can take those ids."""
+        ids = self.instance_id
+        shared = not self.depth_m.flags.writeable and (ids is None or not ids.flags.writeable)
+        images = (id(self.depth_m), id(ids)) if shared else (id(self), 0)
+        return (self.name, shared, *images, self.tf_camera_to_world.tobytes())
+
 
 @dataclass(frozen=True, slots=True)
 class ViewSet:
@@ -302,3 +313,7 @@ class ViewSet:
 
     def __getitem__(self, name: str) -> CameraFrame:
         return self.frames[name]
+
+    def images_key(self) -> tuple[tuple[str, bool, int, int, bytes], ...]:
+        """``CameraFrame.images_key`` of every view: equal for sets of the same images."""
+        return tuple(f.images_key() for f in self.frames.values())

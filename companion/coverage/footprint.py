@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import math
 import threading
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -105,10 +107,10 @@ class DepthSamples:
         """Sample ``frame`` on about ``config.depth_samples`` rows and columns (cached per frame: the
         agent's quadtree and the benchmark's metric one sample the same frames)."""
         stride = max(1, frame.depth_intrinsics.width // config.depth_samples)
-        # The cached samples hold their frame, so its id is not reused while the entry lives.
-        key = (id(frame), stride)
+        # A pose met again brings a new frame with the same images (sim.render keeps them).
+        key = (frame.images_key(), stride)
         cached = _samples.get(key)
-        if cached is not None and cached.frame is frame:
+        if cached is not None:
             return cached
         points, hit = depth_to_world_points(frame, stride)
         points.setflags(write=False)
@@ -121,9 +123,9 @@ class DepthSamples:
         return samples
 
 
-_SAMPLES_CACHE_SIZE = 8
-"""Depth samples kept: the frames of the last two view sets."""
-_samples: dict[tuple[int, int], DepthSamples] = {}
+_SAMPLES_CACHE_SIZE = 64
+"""Depth samples kept: the frames of the last 16 view sets (about 1.5 MiB)."""
+_samples: dict[tuple[tuple[str, bool, int, int, bytes], int], DepthSamples] = {}
 _samples_lock = threading.Lock()
 
 
@@ -266,35 +268,45 @@ def footprints(views: ViewSet, config: FootprintConfig) -> tuple[Footprint, Foot
     """(F^d, F^h) of one view set; views missing from the set contribute nothing.
 
     Ground level comes from the downward view, or from the horizontal views when it has no return.
-    A second call with the same view set (the same frames) and an equal configuration returns the
-    same footprints: the benchmark's metric quadtree and the agent's integrate the same views. A call
-    whose configuration differs only in ``horizontal_range_m`` reuses all but F^h's range cap.
+    A second call with the same images at the same poses and an equal configuration returns the same
+    footprints: the benchmark's metric quadtree and the agent's integrate the same views, and a pose
+    met again brings the images of its last render (sim.render keeps them). A call whose
+    configuration differs only in ``horizontal_range_m`` reuses all but F^h's range cap.
     """
-    global _last_footprints, _last_shared
     frames = tuple(views.frames.items())
-    last = _last_footprints
-    if last is not None and last[1] == config and _same_frames(last[0], frames):
-        return last[2]
+    key = views.images_key()
+    done = _footprints_cache.get((key, id(config)))
+    if done is not None and done[1] == config:
+        return done[2]
     uncapped = config.model_copy(update={"horizontal_range_m": math.inf})
-    shared = _last_shared
-    if shared is None or shared[1] != uncapped or not _same_frames(shared[0], frames):
+    shared = _parts_cache.get(key)
+    if shared is None or shared[1] != uncapped:
         shared = (frames, uncapped, _shared_parts(views, config))
-        # The entries hold the frames themselves, so no other frame can take their ids while they live.
-        _last_shared = shared
+        _remember(_parts_cache, key, shared)
     result = _capped(shared[2], config.horizontal_range_m)
-    _last_footprints = (frames, config, result)
+    _remember(_footprints_cache, (key, id(config)), (frames, config, result))
     return result
 
 
-def _same_frames(a: tuple[tuple[str, CameraFrame], ...], b: tuple[tuple[str, CameraFrame], ...]) -> bool:
-    return len(a) == len(b) and all(na == nb and fa is fb for (na, fa), (nb, fb) in zip(a, b, strict=True))
+_CACHE_SETS = 16
+"""View sets whose footprints are kept (a pose met again is met within 8 steps, mostly)."""
+
+
+def _remember(cache: OrderedDict[Any, Any], key: Any, value: Any) -> None:
+    with _samples_lock:
+        cache[key] = value
+        cache.move_to_end(key)
+        while len(cache) > 2 * _CACHE_SETS:  # two configurations per set: the agent's, the metric's
+            cache.popitem(last=False)
 
 
 _Frames = tuple[tuple[str, CameraFrame], ...]
 _Parts = tuple[Footprint, _HorizontalColumns | None]
 """F^d and F^h's columns before the range cap (None without a ground level)."""
-_last_footprints: tuple[_Frames, FootprintConfig, tuple[Footprint, Footprint]] | None = None
-_last_shared: tuple[_Frames, FootprintConfig, _Parts] | None = None
+_footprints_cache: OrderedDict[Any, tuple[_Frames, FootprintConfig, tuple[Footprint, Footprint]]] = (
+    OrderedDict()
+)
+_parts_cache: OrderedDict[Any, tuple[_Frames, FootprintConfig, _Parts]] = OrderedDict()
 
 
 def _footprints(views: ViewSet, config: FootprintConfig) -> tuple[Footprint, Footprint]:

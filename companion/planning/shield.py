@@ -22,6 +22,7 @@ leans toward (and none it leans away from). Far depth (sky and beyond the range:
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 
 import numpy as np
 
@@ -32,6 +33,8 @@ from companion.types import Action, ActionSteps, CameraFrame, Pose, ViewSet, com
 
 TRANSLATIONS: tuple[Action, ...] = (Action.FORWARD, Action.LEFT, Action.RIGHT, Action.ASCEND, Action.DESCEND)
 HORIZONTAL: tuple[Action, ...] = (Action.FORWARD, Action.LEFT, Action.RIGHT)
+_CACHE_POSES = 16
+_Key = tuple[Pose, float, tuple[tuple[str, bool, int, int, bytes], ...]]
 _REQUIRED_VIEW = {Action.FORWARD: "front", Action.LEFT: "left", Action.RIGHT: "right", Action.DESCEND: "down"}
 
 
@@ -55,13 +58,19 @@ class SafetyShield:
 
     def reset(self) -> None:
         """Forget the cached feasibility."""
-        self._cache: tuple[Pose, float, ViewSet, dict[Action, str | None]] | None = None
+        self._cache: OrderedDict[_Key, tuple[ViewSet, dict[Action, str | None]]] = OrderedDict()
 
     def feasibility(self, pose: Pose, altitude_agl_m: float, views: ViewSet) -> dict[Action, str | None]:
-        """None for a feasible action, else why not. Rotations and stop (hovering) are always feasible."""
-        cached = self._cache
-        if cached is not None and cached[2] is views and cached[0] == pose and cached[1] == altitude_agl_m:
-            return dict(cached[3])
+        """None for a feasible action, else why not. Rotations and stop (hovering) are always feasible.
+
+        Answers are kept for the last poses: the step asks twice, and a pose met again in the
+        simulator brings the images of its last render (the entries hold their views, so that no
+        other image can take their ids)."""
+        key = (pose, altitude_agl_m, views.images_key())
+        cached = self._cache.get(key)
+        if cached is not None:
+            self._cache.move_to_end(key)
+            return dict(cached[1])
         reasons: dict[Action, str | None] = dict.fromkeys(Action)
         ends = {a: commanded_pose(pose, a, self.steps) for a in TRANSLATIONS}
         reasons[Action.ASCEND] = self._altitude_reason(Action.ASCEND, altitude_agl_m)
@@ -77,7 +86,9 @@ class SafetyShield:
         pending = [a for a in TRANSLATIONS if reasons[a] is None]
         if pending:
             reasons.update(self._collision_reasons(pose, [ends[a] for a in pending], pending, views))
-        self._cache = (pose, altitude_agl_m, views, reasons)
+        self._cache[key] = (views, reasons)
+        while len(self._cache) > _CACHE_POSES:
+            self._cache.popitem(last=False)
         return dict(reasons)
 
     def _altitude_reason(self, action: Action, altitude_agl_m: float) -> str | None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import zlib
+from collections import OrderedDict
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from enum import IntEnum
@@ -79,6 +80,8 @@ class _Draw(IntEnum):
     JITTER_COL = 12
 
 
+_SEEN_FRAMES = 64
+"""Frames whose ``_Seen`` is kept: the last 16 view sets."""
 _NEARER = {DistanceBand.FAR: DistanceBand.MID, DistanceBand.MID: DistanceBand.NEAR}
 _FARTHER = {DistanceBand.NEAR: DistanceBand.MID, DistanceBand.MID: DistanceBand.FAR}
 
@@ -219,6 +222,7 @@ class SimulatedObserver:
         self._supportive = frozenset(self._spec.supportive_contexts)
         self._samples: dict[int, SurfaceSamples] = {}
         self._calls: dict[str, int] = {}
+        self._seen: OrderedDict[tuple[str, bool, int, int, bytes], tuple[CameraFrame, _Seen]] = OrderedDict()
 
     # ---- PerceptionBackend ----------------------------------------------------------------------
 
@@ -345,6 +349,21 @@ class SimulatedObserver:
         return np.random.Generator(np.random.PCG64(key))
 
     def _look(self, frame: CameraFrame) -> _Seen:
+        """What the frame shows; kept for the last frames, since a pose met again brings the images
+        of its last render (sim.render keeps them)."""
+        key = frame.images_key()
+        kept = self._seen.get(key)
+        if kept is not None:
+            self._seen.move_to_end(key)
+            return kept[1]
+        seen = self._look_anew(frame)
+        # The entry holds its frame, so that no other image can take its images' ids.
+        self._seen[key] = (frame, seen)
+        while len(self._seen) > _SEEN_FRAMES:
+            self._seen.popitem(last=False)
+        return seen
+
+    def _look_anew(self, frame: CameraFrame) -> _Seen:
         ids = self._instance_ids(frame)
         if ids.shape != frame.depth_m.shape:
             raise ValueError(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -116,3 +118,27 @@ def test_footprints_of_the_same_frames_are_shared_and_of_new_frames_recomputed()
     # Any other difference computes everything anew.
     stricter = FootprintConfig(ground_tolerance_m=CFG.ground_tolerance_m / 2)
     assert footprints(moved, stricter)[0] is not cached[0]
+    # A pose met again: new frames (new timestamps) holding the images of the first render, read-only
+    # as sim.render keeps them.
+    kept = render_viewset(Pose(0.0, 0.0, -10.0, 0.0), (Box(20.0, 0.0, 4.0, 4.0, 0.0, 15.0),), size=96)
+    for f in kept.frames.values():
+        for image in (f.depth_m, f.instance_id):
+            assert image is not None
+            image.setflags(write=False)
+    met_again = ViewSet(
+        kept.pose, {n: dataclasses.replace(f, timestamp_us=9) for n, f in kept.frames.items()}, 9
+    )
+    assert footprints(met_again, CFG) is footprints(kept, CFG)
+    # Writable images could be refilled in place: each frame is then its own key.
+    refilled = ViewSet(
+        first.pose, {n: dataclasses.replace(f, timestamp_us=9) for n, f in first.frames.items()}, 9
+    )
+    assert footprints(refilled, CFG) is not footprints(first, CFG)
+    # Equal images in other arrays are other images to the cache: computed, and equal.
+    copied = ViewSet(
+        first.pose, {n: dataclasses.replace(f, depth_m=f.depth_m.copy()) for n, f in first.frames.items()}, 9
+    )
+    recomputed = footprints(copied, CFG)
+    assert recomputed is not footprints(first, CFG)
+    for a, b in zip(recomputed, footprints(first, CFG), strict=True):
+        assert np.array_equal(a.rasterise(GRID), b.rasterise(GRID))

@@ -92,6 +92,34 @@ def test_feasibility_is_cached_per_view_set() -> None:
     assert backbone.feasibility(pose, 10.0, views)[Action.FORWARD] is None
 
 
+def test_feasibility_of_a_pose_met_again_with_the_kept_images_is_not_recomputed(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    pose = Pose(0.0, 0.0, -10.0, 0.0)
+    backbone = make_backbone()
+    views = render_viewset(pose, (Box(4.0, 0.0, 2.0, 2.0, 0.0, 20.0),))
+    for f in views.frames.values():
+        for image in (f.depth_m, f.instance_id):
+            assert image is not None
+            image.setflags(write=False)  # as sim.render keeps them
+    computed: list[int] = []
+    shield = backbone.shield
+    inner = shield._collision_reasons
+    monkeypatch.setattr(shield, "_collision_reasons", lambda *a: computed.append(1) or inner(*a))
+    want = backbone.feasibility(pose, 10.0, views)
+    assert want[Action.FORWARD] is not None  # the box ahead
+    backbone.feasibility(pose, 10.0, render_viewset(Pose(0.0, 0.0, -10.0, 90.0)))
+    again = ViewSet(pose, {n: dataclasses.replace(f, timestamp_us=7) for n, f in views.frames.items()}, 7)
+    assert backbone.feasibility(pose, 10.0, again) == want
+    assert len(computed) == 2
+    # Writable images may have been refilled in place: judged anew.
+    fresh = render_viewset(pose)
+    refilled = ViewSet(pose, {n: dataclasses.replace(f, timestamp_us=8) for n, f in fresh.frames.items()}, 8)
+    backbone.feasibility(pose, 10.0, fresh)
+    assert backbone.feasibility(pose, 10.0, refilled)[Action.FORWARD] is None
+    assert len(computed) == 4
+
+
 # ---- fence and altitude band ----------------------------------------------------------------------
 
 
