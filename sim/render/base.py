@@ -64,8 +64,23 @@ class Renderer(ABC):
 
     def render(self, pose: Pose, timestamp_us: int = 0) -> ViewSet:
         """All four views at ``pose``, stamped with ``timestamp_us``."""
-        tfs = [tf_camera_to_world(pose, mount) for mount in self.rig.mounts]
-        images = self._cached_views(tfs)
+        tfs = self._transforms(pose)
+        images = self._kept_views(tfs)
+        if images is None:
+            images = self._keep_views(tfs, self._render_views(tfs))
+        return self._frames(pose, tfs, images, timestamp_us)
+
+    def render_kept(self, pose: Pose, timestamp_us: int = 0) -> ViewSet | None:
+        """``render`` if the images at ``pose`` are kept, else None: cheap enough to ask on an event
+        loop before handing a render to a worker thread."""
+        tfs = self._transforms(pose)
+        images = self._kept_views(tfs)
+        return None if images is None else self._frames(pose, tfs, images, timestamp_us)
+
+    def _transforms(self, pose: Pose) -> list[F64]:
+        return [tf_camera_to_world(pose, mount) for mount in self.rig.mounts]
+
+    def _frames(self, pose: Pose, tfs: list[F64], images: list[ViewImages], timestamp_us: int) -> ViewSet:
         frames = {
             mount.name: CameraFrame(
                 name=mount.name,
@@ -82,25 +97,32 @@ class Renderer(ABC):
         }
         return ViewSet(pose=pose, frames=frames, timestamp_us=timestamp_us)
 
-    def _cached_views(self, tfs: list[F64]) -> list[ViewImages]:
-        """The images at these camera transforms: kept ones if they were rendered lately, else new
-        ones (kept read-only, since later frames share them)."""
-        size = self.config.view_cache_sets
-        if size == 0:
-            return self._render_views(tfs)
-        key = b"".join(tf.tobytes() for tf in tfs)
+    @staticmethod
+    def _views_key(tfs: list[F64]) -> bytes:
+        return b"".join(tf.tobytes() for tf in tfs)
+
+    def _kept_views(self, tfs: list[F64]) -> list[ViewImages] | None:
+        """The images rendered lately at these camera transforms, if kept."""
+        if self.config.view_cache_sets == 0:
+            return None
+        key = self._views_key(tfs)
         with self._views_lock:
             images = self._views.get(key)
             if images is not None:
                 self._views.move_to_end(key)
-                return images
-        images = self._render_views(tfs)
+            return images
+
+    def _keep_views(self, tfs: list[F64], images: list[ViewImages]) -> list[ViewImages]:
+        """Keep new images (read-only from now on, since later frames share them)."""
+        size = self.config.view_cache_sets
+        if size == 0:
+            return images
         for img in images:
             for array in (img.rgb, img.depth_m, img.instance_id):
                 if array is not None:
                     array.setflags(write=False)
         with self._views_lock:
-            self._views[key] = images
+            self._views[self._views_key(tfs)] = images
             while len(self._views) > size:
                 self._views.popitem(last=False)
         return images

@@ -87,7 +87,12 @@ class SimCameraRig:
         self._clock_us = clock_us or (lambda: time.time_ns() // 1000)
 
     async def capture(self, pose: Pose) -> ViewSet:
-        return await asyncio.to_thread(self.renderer.render, pose, int(self._clock_us()))
+        timestamp_us = int(self._clock_us())
+        # Kept images (a pose met again) need no worker thread.
+        kept = self.renderer.render_kept(pose, timestamp_us)
+        if kept is not None:
+            return kept
+        return await asyncio.to_thread(self.renderer.render, pose, timestamp_us)
 
     def close(self) -> None:
         self.renderer.close()

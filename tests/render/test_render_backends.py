@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import os
+from typing import Any
 
 import cv2
 import numpy as np
@@ -159,6 +160,29 @@ def test_camera_rig_renders_off_the_event_loop(backend: str) -> None:
     assert all(f.timestamp_us == 42 for f in views.frames.values())
 
 
+def test_camera_rig_gives_kept_images_without_a_worker_thread(monkeypatch: pytest.MonkeyPatch) -> None:
+    import sim.render.factory as factory
+
+    handed_off: list[object] = []
+    to_thread = asyncio.to_thread
+
+    async def counted(fn: Any, /, *args: Any) -> Any:
+        handed_off.append(fn)
+        return await to_thread(fn, *args)
+
+    monkeypatch.setattr(factory.asyncio, "to_thread", counted)
+    clock = iter(range(1, 10))
+    rig = SimCameraRig(make_renderer(DEMO, "embree", rgb_size=None, depth_size=(24, 24)), lambda: next(clock))
+    try:
+        first = asyncio.run(rig.capture(POSES[0]))
+        again = asyncio.run(rig.capture(POSES[0]))
+        asyncio.run(rig.capture(POSES[1]))
+    finally:
+        rig.close()
+    assert len(handed_off) == 2  # the first and third captures rendered
+    assert again["down"].depth_m is first["down"].depth_m and again.timestamp_us == 2
+
+
 def test_benchmark_reports_sets_per_second(monkeypatch: pytest.MonkeyPatch) -> None:
     result = benchmark_render(DEMO, backends=("embree",), sizes=((24, 24), (32, 16)), seconds=0.05)
     assert set(result) == {"embree"} and set(result["embree"]) == {"device", "24x24", "32x16"}
@@ -231,5 +255,12 @@ def test_a_pose_met_again_gives_the_kept_images_with_the_new_timestamp(backend: 
         # Without the cache every render renders.
         fresh.render(POSES[0])
         assert len(fresh_rendered) == 2
+        assert fresh.render_kept(POSES[0]) is None
+        # What the rig asks on the event loop before handing a render to a worker thread.
+        kept = renderer.render_kept(POSES[0], timestamp_us=5)
+        assert kept is not None and kept["front"].timestamp_us == 5
+        assert kept["front"].depth_m is first["front"].depth_m
+        assert renderer.render_kept(Pose(1.0, 2.0, -3.0, 4.0)) is None
+        assert len(rendered) == 4
     with pytest.raises(RuntimeError, match="closed"):
         renderer.render(POSES[0])  # a closed renderer keeps nothing
