@@ -106,8 +106,10 @@ _renderers: dict[tuple[Any, ...], Any] = {}
 
 def _renderer(seed: int, kind: str, cams: CameraConfig, with_rgb: bool) -> Any:
     """One renderer per worker, kept while episodes share the scene. RGB only for a real model:
-    the simulated observer reads ids and depth."""
-    from sim.render import make_renderer
+    the simulated observer reads ids and depth. The kinematic vehicle lands exactly on its commanded
+    poses, so a pose met again (an agent turning back) is exactly one rendered before: its images
+    are kept (``BENCH_VIEW_CACHE_SETS``)."""
+    from sim.render import RenderConfig, make_renderer
 
     key = (seed, kind, cams, with_rgb)
     if key not in _renderers:
@@ -119,8 +121,14 @@ def _renderer(seed: int, kind: str, cams: CameraConfig, with_rgb: bool) -> Any:
             depth_size=cams.depth_size,
             hfov_deg=cams.hfov_deg,
             max_range_m=cams.max_range_m,
+            config=RenderConfig(view_cache_sets=BENCH_VIEW_CACHE_SETS),
         )
     return _renderers[key]
+
+
+BENCH_VIEW_CACHE_SETS = 16
+"""View sets a benchmark renderer keeps: 14.4 % of the steps of 200 held-out episodes of the full
+method meet a pose again, all but 0.2 % of them within 16 distinct poses (and 12.5 % within 4)."""
 
 
 class MeasuringRig:

@@ -89,11 +89,12 @@ class RenderConfig(StrictModel):
     lp_num_threads: int = Field(1, ge=0)
     """LP_NUM_THREADS given to Mesa llvmpipe unless already set: 1 leaves a core for the rest of the
     stack (measured ~105 vs ~140 four-view sets/s at 256x192 on 2 cores); 0 means all cores."""
-    view_cache_sets: int = Field(16, ge=0)
+    view_cache_sets: int = Field(0, ge=0)
     """Four-view sets kept for poses met again (0: none). The scene is static and rendering
-    deterministic, so a pose met again gives the same images: returned without rendering, each with
-    the new timestamp. A benchmark agent turning back and forth meets about a quarter of its poses
-    again, most within 8 steps (#16). About 2 MiB a set at 256x256 depth + ids, 3 MiB with RGB."""
+    deterministic, so a pose met again gives the same images: returned without rendering, in new
+    frames with the new timestamp, read-only. Only a vehicle that lands exactly on its commanded
+    poses meets one again (the benchmark's kinematic vehicle: ``sim.bench.runner``); a flown one never
+    does. About 2 MiB a set at 256x256 depth + ids, 5 MiB with 512x512 RGB."""
     shading: ShadingConfig = ShadingConfig()
 
     @model_validator(mode="after")

@@ -50,3 +50,14 @@ def test_sample_records_are_byte_identical_to_the_stored_ones() -> None:
     stored = json.loads(GOLDEN.read_text(encoding="utf-8"))
     changed = sorted(k for k in stored.keys() | digests.keys() if stored.get(k) != digests.get(k))
     assert not changed, f"records changed: {changed} (see this file's docstring if that is intended)"
+
+
+def test_views_kept_for_poses_met_again_change_no_record(monkeypatch: pytest.MonkeyPatch) -> None:
+    from sim.bench import runner
+
+    episode, mission = episode_at(30, "dev"), MissionConfig()  # 32 of its 150 steps meet a pose again
+    kept = to_json(simulate_episode(episode, "aerobelief", mission, "vlm-realistic").record)
+    monkeypatch.setattr(runner, "BENCH_VIEW_CACHE_SETS", 0)
+    monkeypatch.setattr(runner, "_renderers", {})
+    rendered = to_json(simulate_episode(episode, "aerobelief", mission, "vlm-realistic").record)
+    assert kept == rendered

@@ -172,7 +172,10 @@ def test_camera_rig_gives_kept_images_without_a_worker_thread(monkeypatch: pytes
 
     monkeypatch.setattr(factory.asyncio, "to_thread", counted)
     clock = iter(range(1, 10))
-    rig = SimCameraRig(make_renderer(DEMO, "embree", rgb_size=None, depth_size=(24, 24)), lambda: next(clock))
+    renderer = make_renderer(
+        DEMO, "embree", rgb_size=None, depth_size=(24, 24), config=RenderConfig(view_cache_sets=2)
+    )
+    rig = SimCameraRig(renderer, lambda: next(clock))
     try:
         first = asyncio.run(rig.capture(POSES[0]))
         again = asyncio.run(rig.capture(POSES[0]))
@@ -223,6 +226,7 @@ def _count_renders(renderer: Renderer) -> list[int]:
 
 
 def test_a_pose_met_again_gives_the_kept_images_with_the_new_timestamp(backend: str) -> None:
+    assert RenderConfig().view_cache_sets == 0  # kept only where poses are met again exactly
     size = (48, 32)
     config = RenderConfig(view_cache_sets=2)
     uncached = config.model_copy(update={"view_cache_sets": 0})
