@@ -275,8 +275,9 @@ def footprints(views: ViewSet, config: FootprintConfig) -> tuple[Footprint, Foot
     """
     frames = tuple(views.frames.items())
     key = views.images_key()
-    done = _footprints_cache.get((key, id(config)))
-    if done is not None and done[1] == config:
+    # By value: the agent's configuration equals the metric one for most targets but is another object.
+    done = _footprints_cache.get((key, config))
+    if done is not None:
         return done[2]
     uncapped = config.model_copy(update={"horizontal_range_m": math.inf})
     shared = _parts_cache.get(key)
@@ -284,7 +285,7 @@ def footprints(views: ViewSet, config: FootprintConfig) -> tuple[Footprint, Foot
         shared = (frames, uncapped, _shared_parts(views, config))
         _remember(_parts_cache, key, shared)
     result = _capped(shared[2], config.horizontal_range_m)
-    _remember(_footprints_cache, (key, id(config)), (frames, config, result))
+    _remember(_footprints_cache, (key, config), (frames, config, result))
     return result
 
 

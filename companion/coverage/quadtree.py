@@ -14,7 +14,11 @@ never updated); four sibling leaves with equal coverage are pruned back into the
 
 from __future__ import annotations
 
+import itertools
 import math
+import threading
+from collections import OrderedDict
+from collections.abc import Hashable
 from dataclasses import dataclass
 
 import cv2
@@ -109,6 +113,9 @@ class CoverageQuadtree:
         self._image: FloatArray | None = None
         self._covered: float | None = None
         """``covered_fraction`` of the current leaves (asked more than once per step); None after a change."""
+        self._state: Hashable = (config, self.north_min, self.east_min, self.size_m)
+        """Equal for trees whose leaves are equal by construction: built alike, then the same
+        integrations of the same footprints (see ``integrate``)."""
 
     # ----------------------------------------------------------------------------------------------
     # Update (`alg:quadtree_update`)
@@ -124,7 +131,34 @@ class CoverageQuadtree:
         return self.integrate(f_down, f_horizontal)
 
     def integrate(self, downward: Footprint, horizontal: Footprint) -> CoverageUpdate:
-        """One update of `alg:quadtree_update` from world-frame footprints F^d and F^h."""
+        """One update of `alg:quadtree_update` from world-frame footprints F^d and F^h.
+
+        The update is a function of the leaves and the footprints alone, so a tree in the state of
+        one that has just integrated the same footprint objects takes its result: the benchmark's
+        metric quadtree and the agent's are built alike and fed the same footprints for most targets
+        (the agent's F^h reach, bounded by its target's size, is the metric one for mid and big ones).
+        """
+        key = (self._state, id(downward), id(horizontal))
+        with _integrated_lock:
+            done = _integrated.get(key)
+        if done is not None and done.downward is downward and done.horizontal is horizontal:
+            depth, i, j, cov = done.leaves
+            self._depth, self._i, self._j, self._cov = depth.copy(), i.copy(), j.copy(), cov.copy()
+            self._image = None
+            self._covered = None
+            self._state = done.state
+            return done.update
+        update = self._integrate(downward, horizontal)
+        self._state = next(_states)
+        leaves = (self._depth.copy(), self._i.copy(), self._j.copy(), self._cov.copy())
+        with _integrated_lock:
+            # The entry holds its footprints, so that no other footprint can take their ids.
+            _integrated[key] = _Integrated(downward, horizontal, self._state, leaves, update)
+            while len(_integrated) > _INTEGRATED_KEPT:
+                _integrated.popitem(last=False)
+        return update
+
+    def _integrate(self, downward: Footprint, horizontal: Footprint) -> CoverageUpdate:
         cfg = self.config
         window = self._window(downward, horizontal)
         if window is None:
@@ -206,6 +240,7 @@ class CoverageQuadtree:
             removed += 4 * starts.size
         if removed:
             self._image = None
+            self._state = next(_states)
         return removed
 
     # ----------------------------------------------------------------------------------------------
@@ -374,6 +409,26 @@ class CoverageQuadtree:
             runs = np.repeat(self._cov, np.left_shift(1, 2 * (self.max_depth - self._depth)))
             self._image = runs[self._cell_code]
         return self._image
+
+
+@dataclass(frozen=True, slots=True)
+class _Integrated:
+    """One tree's integration of two footprints: the state it reached, its leaves (copies: prune
+    edits a tree's arrays in place) and the update it reported."""
+
+    downward: Footprint
+    horizontal: Footprint
+    state: int
+    leaves: tuple[IntArray, IntArray, IntArray, FloatArray]
+    update: CoverageUpdate
+
+
+_INTEGRATED_KEPT = 4
+_integrated: OrderedDict[tuple[Hashable, int, int], _Integrated] = OrderedDict()
+_integrated_lock = threading.Lock()
+"""The benchmark's metric quadtree integrates in the event loop's thread, the agent's in its own."""
+_states = itertools.count()
+"""Serial numbers of tree states reached by integration (construction states are tuples)."""
 
 
 def _spread_bits(x: IntArray) -> IntArray:

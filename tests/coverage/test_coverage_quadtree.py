@@ -214,3 +214,44 @@ def test_nothing_covered_behind_an_occluder() -> None:
     behind = tree.coverage_at(np.array([20.0, 25.0, 29.0]), np.zeros(3))
     assert (behind == CFG.coverage_min).all()
     assert tree.coverage_at(np.array([12.0]), np.array([0.0]))[0] > CFG.coverage_min
+
+
+def test_a_tree_in_the_state_of_another_takes_its_integration_and_stays_its_own(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import companion.coverage.quadtree as quadtree
+
+    steps = [
+        (Footprint.box(-5.0 + k, 6.0 + k, -3.0, 4.0 + k), Footprint.box(0.0, 14.0, 2.0 * k, 9.0 + k))
+        for k in range(6)
+    ]
+    metric, agent = (CoverageQuadtree(QuadtreeConfig(), 1.0, -2.0, 32.0) for _ in range(2))
+    computed: list[int] = []
+    inner = quadtree.CoverageQuadtree._integrate
+    monkeypatch.setattr(
+        quadtree.CoverageQuadtree, "_integrate", lambda self, d, h: computed.append(1) or inner(self, d, h)
+    )
+    for f_down, f_horizontal in steps:
+        want = metric.integrate(f_down, f_horizontal)
+        assert agent.integrate(f_down, f_horizontal) == want
+    assert len(computed) == len(steps)  # the agent's tree took every result of the metric one
+    # The same leaves as a tree that computed each step itself.
+    quadtree._integrated.clear()
+    monkeypatch.setattr(quadtree, "_INTEGRATED_KEPT", 0)
+    alone = CoverageQuadtree(QuadtreeConfig(), 1.0, -2.0, 32.0)
+    for f_down, f_horizontal in steps:
+        alone.integrate(f_down, f_horizontal)
+    monkeypatch.setattr(quadtree, "_INTEGRATED_KEPT", 4)
+    assert len(computed) == 2 * len(steps)
+    for a, b in ((agent, metric), (agent, alone)):
+        for x, y in zip(a.leaf_arrays(), b.leaf_arrays(), strict=True):
+            assert np.array_equal(x, y)
+    # Its own arrays: another footprint for one tree leaves the other as it was.
+    before = metric.leaf_arrays()
+    agent.integrate(Footprint.box(-20.0, 20.0, -20.0, 20.0), Footprint())
+    assert all(np.array_equal(x, y) for x, y in zip(metric.leaf_arrays(), before, strict=True))
+    assert agent.covered_fraction() > metric.covered_fraction()
+    # A tree built otherwise computes for itself.
+    other = CoverageQuadtree(QuadtreeConfig(), 1.0, -2.0, 16.0)
+    other.integrate(*steps[0])
+    assert len(computed) == 2 * len(steps) + 2
