@@ -15,11 +15,8 @@ Footprints are polygons in world (north, east); ``rasterise`` fills them on a ``
 from __future__ import annotations
 
 import math
-import threading
-from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import cv2
 import numpy as np
@@ -27,6 +24,7 @@ import numpy.typing as npt
 
 from companion.coverage.config import FootprintConfig
 from companion.geometry import FloatArray, GridMap, depth_to_world_points
+from companion.lru import Lru
 from companion.types import CameraFrame, ViewSet
 
 # OpenCV's fixed-point vertex format: coordinates carry this many fractional bits.
@@ -116,17 +114,14 @@ class DepthSamples:
         points.setflags(write=False)
         hit.setflags(write=False)
         samples = DepthSamples(frame, points, hit)
-        with _samples_lock:
-            while len(_samples) >= _SAMPLES_CACHE_SIZE:
-                del _samples[next(iter(_samples))]  # oldest first: dicts keep insertion order
-            _samples[key] = samples
+        _samples.put(key, samples)
         return samples
 
 
-_SAMPLES_CACHE_SIZE = 64
-"""Depth samples kept: the frames of the last 16 view sets (about 1.5 MiB)."""
-_samples: dict[tuple[tuple[str, bool, int, int, bytes], int], DepthSamples] = {}
-_samples_lock = threading.Lock()
+_CACHE_SETS = 16
+"""View sets whose samples and footprints are kept (a pose met again is met within 8 steps, mostly)."""
+_samples: Lru[tuple[tuple[str, bool, int, int, bytes], int], DepthSamples] = Lru(4 * _CACHE_SETS)
+"""Depth samples of the frames of the last view sets (about 1.5 MiB)."""
 
 
 def ground_level_down_m(samples: list[DepthSamples], config: FootprintConfig) -> float | None:
@@ -278,36 +273,26 @@ def footprints(views: ViewSet, config: FootprintConfig) -> tuple[Footprint, Foot
     # By value: the agent's configuration equals the metric one for most targets but is another object.
     done = _footprints_cache.get((key, config))
     if done is not None:
-        return done[2]
+        return done[1]
     uncapped = config.model_copy(update={"horizontal_range_m": math.inf})
     shared = _parts_cache.get(key)
     if shared is None or shared[1] != uncapped:
         shared = (frames, uncapped, _shared_parts(views, config))
-        _remember(_parts_cache, key, shared)
+        _parts_cache.put(key, shared)
     result = _capped(shared[2], config.horizontal_range_m)
-    _remember(_footprints_cache, (key, config), (frames, config, result))
+    # The entries hold their frames, so that no other image can take their images' ids.
+    _footprints_cache.put((key, config), (frames, result))
     return result
-
-
-_CACHE_SETS = 16
-"""View sets whose footprints are kept (a pose met again is met within 8 steps, mostly)."""
-
-
-def _remember(cache: OrderedDict[Any, Any], key: Any, value: Any) -> None:
-    with _samples_lock:
-        cache[key] = value
-        cache.move_to_end(key)
-        while len(cache) > 2 * _CACHE_SETS:  # two configurations per set: the agent's, the metric's
-            cache.popitem(last=False)
 
 
 _Frames = tuple[tuple[str, CameraFrame], ...]
 _Parts = tuple[Footprint, _HorizontalColumns | None]
 """F^d and F^h's columns before the range cap (None without a ground level)."""
-_footprints_cache: OrderedDict[Any, tuple[_Frames, FootprintConfig, tuple[Footprint, Footprint]]] = (
-    OrderedDict()
+_ImagesKey = tuple[tuple[str, bool, int, int, bytes], ...]
+_footprints_cache: Lru[tuple[_ImagesKey, FootprintConfig], tuple[_Frames, tuple[Footprint, Footprint]]] = Lru(
+    2 * _CACHE_SETS  # two configurations per set: the agent's and the metric one
 )
-_parts_cache: OrderedDict[Any, tuple[_Frames, FootprintConfig, _Parts]] = OrderedDict()
+_parts_cache: Lru[_ImagesKey, tuple[_Frames, FootprintConfig, _Parts]] = Lru(_CACHE_SETS)
 
 
 def _footprints(views: ViewSet, config: FootprintConfig) -> tuple[Footprint, Footprint]:

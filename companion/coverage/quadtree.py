@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import threading
-from collections import OrderedDict
 from collections.abc import Hashable
 from dataclasses import dataclass
 
@@ -28,6 +26,7 @@ import numpy.typing as npt
 from companion.coverage.config import QuadtreeConfig
 from companion.coverage.footprint import Footprint, footprints
 from companion.geometry import FloatArray, GridMap
+from companion.lru import Lru
 from companion.types import ViewSet
 
 IntArray = npt.NDArray[np.int64]
@@ -139,8 +138,7 @@ class CoverageQuadtree:
         (the agent's F^h reach, bounded by its target's size, is the metric one for mid and big ones).
         """
         key = (self._state, id(downward), id(horizontal))
-        with _integrated_lock:
-            done = _integrated.get(key)
+        done = _integrated.get(key)
         if done is not None and done.downward is downward and done.horizontal is horizontal:
             depth, i, j, cov = done.leaves
             self._depth, self._i, self._j, self._cov = depth.copy(), i.copy(), j.copy(), cov.copy()
@@ -151,11 +149,8 @@ class CoverageQuadtree:
         update = self._integrate(downward, horizontal)
         self._state = next(_states)
         leaves = (self._depth.copy(), self._i.copy(), self._j.copy(), self._cov.copy())
-        with _integrated_lock:
-            # The entry holds its footprints, so that no other footprint can take their ids.
-            _integrated[key] = _Integrated(downward, horizontal, self._state, leaves, update)
-            while len(_integrated) > _INTEGRATED_KEPT:
-                _integrated.popitem(last=False)
+        # The entry holds its footprints, so that no other footprint can take their ids.
+        _integrated.put(key, _Integrated(downward, horizontal, self._state, leaves, update))
         return update
 
     def _integrate(self, downward: Footprint, horizontal: Footprint) -> CoverageUpdate:
@@ -423,10 +418,9 @@ class _Integrated:
     update: CoverageUpdate
 
 
-_INTEGRATED_KEPT = 4
-_integrated: OrderedDict[tuple[Hashable, int, int], _Integrated] = OrderedDict()
-_integrated_lock = threading.Lock()
-"""The benchmark's metric quadtree integrates in the event loop's thread, the agent's in its own."""
+_integrated: Lru[tuple[Hashable, int, int], _Integrated] = Lru(4)
+"""The last integrations (the benchmark's metric quadtree integrates in the event loop's thread,
+the agent's in its own)."""
 _states = itertools.count()
 """Serial numbers of tree states reached by integration (construction states are tuples)."""
 

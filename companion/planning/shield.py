@@ -22,11 +22,11 @@ leans toward (and none it leans away from). Far depth (sky and beyond the range:
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
 
 import numpy as np
 
 from companion.geometry import FloatArray, depth_hit_points, unit_rays
+from companion.lru import Lru
 from companion.planning.config import ExecutionConfig
 from companion.safety.geofence import Geofence
 from companion.types import Action, ActionSteps, CameraFrame, Pose, ViewSet, commanded_pose
@@ -58,7 +58,7 @@ class SafetyShield:
 
     def reset(self) -> None:
         """Forget the cached feasibility."""
-        self._cache: OrderedDict[_Key, tuple[ViewSet, dict[Action, str | None]]] = OrderedDict()
+        self._cache: Lru[_Key, tuple[ViewSet, dict[Action, str | None]]] = Lru(_CACHE_POSES)
 
     def feasibility(self, pose: Pose, altitude_agl_m: float, views: ViewSet) -> dict[Action, str | None]:
         """None for a feasible action, else why not. Rotations and stop (hovering) are always feasible.
@@ -69,7 +69,6 @@ class SafetyShield:
         key = (pose, altitude_agl_m, views.images_key())
         cached = self._cache.get(key)
         if cached is not None:
-            self._cache.move_to_end(key)
             return dict(cached[1])
         reasons: dict[Action, str | None] = dict.fromkeys(Action)
         ends = {a: commanded_pose(pose, a, self.steps) for a in TRANSLATIONS}
@@ -86,9 +85,7 @@ class SafetyShield:
         pending = [a for a in TRANSLATIONS if reasons[a] is None]
         if pending:
             reasons.update(self._collision_reasons(pose, [ends[a] for a in pending], pending, views))
-        self._cache[key] = (views, reasons)
-        while len(self._cache) > _CACHE_POSES:
-            self._cache.popitem(last=False)
+        self._cache.put(key, (views, reasons))
         return dict(reasons)
 
     def _altitude_reason(self, action: Action, altitude_agl_m: float) -> str | None:

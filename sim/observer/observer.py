@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 import zlib
-from collections import OrderedDict
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from enum import IntEnum
@@ -23,6 +22,7 @@ from enum import IntEnum
 import numpy as np
 import numpy.typing as npt
 
+from companion.lru import Lru
 from companion.types import (
     CameraFrame,
     DistanceBand,
@@ -222,7 +222,7 @@ class SimulatedObserver:
         self._supportive = frozenset(self._spec.supportive_contexts)
         self._samples: dict[int, SurfaceSamples] = {}
         self._calls: dict[str, int] = {}
-        self._seen: OrderedDict[tuple[str, bool, int, int, bytes], tuple[CameraFrame, _Seen]] = OrderedDict()
+        self._seen: Lru[tuple[str, bool, int, int, bytes], tuple[CameraFrame, _Seen]] = Lru(_SEEN_FRAMES)
 
     # ---- PerceptionBackend ----------------------------------------------------------------------
 
@@ -354,13 +354,10 @@ class SimulatedObserver:
         key = frame.images_key()
         kept = self._seen.get(key)
         if kept is not None:
-            self._seen.move_to_end(key)
             return kept[1]
         seen = self._look_anew(frame)
         # The entry holds its frame, so that no other image can take its images' ids.
-        self._seen[key] = (frame, seen)
-        while len(self._seen) > _SEEN_FRAMES:
-            self._seen.popitem(last=False)
+        self._seen.put(key, (frame, seen))
         return seen
 
     def _look_anew(self, frame: CameraFrame) -> _Seen:

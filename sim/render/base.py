@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import threading
 from abc import ABC, abstractmethod
-from collections import OrderedDict
 from dataclasses import dataclass
 from types import TracebackType
 
@@ -12,6 +10,7 @@ import numpy as np
 import numpy.typing as npt
 
 from companion.geometry import tf_camera_to_world
+from companion.lru import Lru
 from companion.types import CameraFrame, Pose, ViewSet
 from sim.render.camera import RigSpec
 from sim.render.config import RenderConfig
@@ -53,9 +52,8 @@ class Renderer(ABC):
         self.mesh = mesh
         self.rig = rig
         self.config = config
-        self._views: OrderedDict[bytes, list[ViewImages]] = OrderedDict()
-        """The last ``config.view_cache_sets`` renders by their camera transforms, oldest first."""
-        self._views_lock = threading.Lock()
+        self._views: Lru[bytes, list[ViewImages]] = Lru(config.view_cache_sets)
+        """The last ``config.view_cache_sets`` renders by their camera transforms."""
 
     @property
     def device(self) -> str:
@@ -103,28 +101,17 @@ class Renderer(ABC):
 
     def _kept_views(self, tfs: list[F64]) -> list[ViewImages] | None:
         """The images rendered lately at these camera transforms, if kept."""
-        if self.config.view_cache_sets == 0:
-            return None
-        key = self._views_key(tfs)
-        with self._views_lock:
-            images = self._views.get(key)
-            if images is not None:
-                self._views.move_to_end(key)
-            return images
+        return self._views.get(self._views_key(tfs)) if self._views.size else None
 
     def _keep_views(self, tfs: list[F64], images: list[ViewImages]) -> list[ViewImages]:
         """Keep new images (read-only from now on, since later frames share them)."""
-        size = self.config.view_cache_sets
-        if size == 0:
+        if not self._views.size:
             return images
         for img in images:
             for array in (img.rgb, img.depth_m, img.instance_id):
                 if array is not None:
                     array.setflags(write=False)
-        with self._views_lock:
-            self._views[self._views_key(tfs)] = images
-            while len(self._views) > size:
-                self._views.popitem(last=False)
+        self._views.put(self._views_key(tfs), images)
         return images
 
     @abstractmethod
@@ -133,8 +120,7 @@ class Renderer(ABC):
 
     def close(self) -> None:
         """Release backend resources; the renderer cannot render afterwards. Idempotent."""
-        with self._views_lock:
-            self._views.clear()
+        self._views.clear()
         self._close_backend()
 
     @abstractmethod

@@ -237,11 +237,12 @@ def test_a_tree_in_the_state_of_another_takes_its_integration_and_stays_its_own(
     assert len(computed) == len(steps)  # the agent's tree took every result of the metric one
     # The same leaves as a tree that computed each step itself.
     quadtree._integrated.clear()
-    monkeypatch.setattr(quadtree, "_INTEGRATED_KEPT", 0)
+    kept = quadtree._integrated.size
+    monkeypatch.setattr(quadtree._integrated, "size", 0)
     alone = CoverageQuadtree(QuadtreeConfig(), 1.0, -2.0, 32.0)
     for f_down, f_horizontal in steps:
         alone.integrate(f_down, f_horizontal)
-    monkeypatch.setattr(quadtree, "_INTEGRATED_KEPT", 4)
+    monkeypatch.setattr(quadtree._integrated, "size", kept)
     assert len(computed) == 2 * len(steps)
     for a, b in ((agent, metric), (agent, alone)):
         for x, y in zip(a.leaf_arrays(), b.leaf_arrays(), strict=True):
