@@ -4,10 +4,13 @@ Passes per render call, all four views stacked vertically in one atlas per attac
 
 * geometry: metric ray depth ``|p_world - camera|`` into an R32F colour attachment (not the depth
   buffer), the instance id into an R32I attachment, colour with a static sun shadow map;
-* sky (full-screen triangle at the far plane, drawn last with depth test LEQUAL, so it shades only
-  the pixels no surface covered): sky colour, depth ``max_range_m`` and id 0. It writes every
-  attachment, so no colour clear is relied on (a plain clear writes the same float bits into every
-  attachment, which would be garbage in the integer id buffer); only the depth buffer is cleared.
+* sky, where RGB is drawn (full-screen triangle at the far plane, drawn last with depth test
+  LEQUAL, so it shades only the pixels no surface covered): sky colour, depth ``max_range_m`` and
+  id 0. It writes every attachment, so no colour clear is relied on.
+* without RGB there is no sky pass: the clear writes ``max_range_m`` into the ray-depth attachment
+  (and the same float bits, garbage, into the id one), and after readback every pixel at
+  ``max_range_m`` gets id 0, as the fragment shader gives a surface out of range. A full-screen sky
+  pass cost about a fifteenth of a depth + ids set on llvmpipe.
 
 When RGB and depth share a size one pass writes all three; otherwise a depth/id pass and a colour
 pass run at their own sizes. Anti-aliasing is off (it would blend ids at edges). Per view, cull units
@@ -256,7 +259,7 @@ def shadow_matrix(mesh: SceneMesh, sun_ned: F64) -> tuple[F64, float]:
 
 @dataclass
 class _Surface:
-    """The program drawing one kind of surface (terrain or objects) into a target."""
+    """A program and its vertex array: one kind of surface (terrain or objects), or the sky."""
 
     program: moderngl.Program
     vao: moderngl.VertexArray
@@ -278,14 +281,14 @@ class _Target:
     color: bool
     terrain: _Surface
     objects: _Surface
-    sky_program: moderngl.Program
-    sky_vao: moderngl.VertexArray
+    sky: _Surface | None
+    """Only where colour is drawn (see the module docstring)."""
 
     def release(self) -> None:
         self.terrain.release()
         self.objects.release()
-        self.sky_vao.release()
-        self.sky_program.release()
+        if self.sky is not None:
+            self.sky.release()
         self.fbo.release()
         self.depth_buffer.release()
         for tex in self.textures:
@@ -403,13 +406,15 @@ class ModernGLRenderer(Renderer):
             tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
         depth_buffer = ctx.depth_renderbuffer(size)
         fbo = ctx.framebuffer(color_attachments=textures, depth_attachment=depth_buffer)
-        sky_program = ctx.program(
-            vertex_shader=_SKY_VERTEX, fragment_shader=_fragment_source(_SKY_FRAGMENT, geom, color)
-        )
-        _set_uniforms(sky_program, self._uniforms)
-        sky_vao = ctx.vertex_array(sky_program, [])
+        sky = None
+        if color:
+            sky_program = ctx.program(
+                vertex_shader=_SKY_VERTEX, fragment_shader=_fragment_source(_SKY_FRAGMENT, geom, color)
+            )
+            _set_uniforms(sky_program, self._uniforms)
+            sky = _Surface(sky_program, ctx.vertex_array(sky_program, []))
         terrain, objects = (self._make_surface(geom, color, terrain) for terrain in (True, False))
-        return _Target(k, fbo, textures, depth_buffer, geom, color, terrain, objects, sky_program, sky_vao)
+        return _Target(k, fbo, textures, depth_buffer, geom, color, terrain, objects, sky)
 
     def _make_surface(self, geom: bool, color: bool, terrain: bool) -> _Surface:
         """A program of its own per surface kind: a fragment then computes only its kind's id and
@@ -460,6 +465,8 @@ class ModernGLRenderer(Renderer):
                 i = np.empty((n, k.height, k.width), np.int32)
                 target.textures[-2].read_into(d)
                 target.textures[-1].read_into(i)
+                if target.sky is None:  # the pixels no surface covered hold the clear
+                    np.copyto(i, 0, where=d == np.float32(self.rig.max_range_m))
                 depth, ids = list(d), list(i)
         return [ViewImages(c, d, i) for c, d, i in zip(rgb, depth, ids, strict=True)]
 
@@ -467,10 +474,10 @@ class ModernGLRenderer(Renderer):
         ctx, cfg, k = self._ctx, self.config, target.k
         far_m = cfg.color_far_m if target.color else self.rig.max_range_m
         target.fbo.use()
-        # Only the depth buffer needs this clear: every pixel of every attachment is then written,
-        # by geometry or by the sky pass.
         target.fbo.viewport = (0, 0, k.width, len(tfs) * k.height)
-        target.fbo.clear(depth=1.0)
+        # With a sky pass every pixel of every attachment is written by geometry or sky; without,
+        # the ray depth of the pixels no surface covers is this clear (ids: see _render_gl).
+        target.fbo.clear(red=0.0 if target.sky is not None else self.rig.max_range_m, depth=1.0)
         # Every triangle faces its outward normal (sim.render.mesh), so back faces are never seen.
         ctx.enable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         ctx.disable(moderngl.BLEND)
@@ -498,14 +505,15 @@ class ModernGLRenderer(Renderer):
                 _set_uniforms(surface.program, {"u_cam": cam})
                 for first_triangle, triangles in ranges:
                     surface.vao.render(moderngl.TRIANGLES, vertices=3 * triangles, first=3 * first_triangle)
+            if target.sky is None:
+                continue
             # The sky last, at the far plane: the depth test leaves it only the pixels no surface took.
-            if target.color:
-                _write(target.sky_program, "u_world_from_optical", _mat(tf[:3, :3]))
-                _set_uniforms(
-                    target.sky_program, {"u_intrinsics": (k.fx, k.fy, k.cx, k.cy), "u_viewport_y": float(y0)}
-                )
+            _write(target.sky.program, "u_world_from_optical", _mat(tf[:3, :3]))
+            _set_uniforms(
+                target.sky.program, {"u_intrinsics": (k.fx, k.fy, k.cx, k.cy), "u_viewport_y": float(y0)}
+            )
             ctx.depth_func = "<="
-            target.sky_vao.render(moderngl.TRIANGLES, vertices=3)
+            target.sky.vao.render(moderngl.TRIANGLES, vertices=3)
 
     # -- teardown ----------------------------------------------------------------------------------------
 

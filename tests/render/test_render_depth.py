@@ -115,9 +115,12 @@ def test_every_id_pixel_has_the_distance_to_its_object(backend: str) -> None:
             assert agree.mean() >= 0.97, (frame.name, obj.object_id, agree.mean())
 
 
-def test_sky_is_id_zero_at_max_range(backend: str) -> None:
+@pytest.mark.parametrize("rgb_size", [(32, 32), SIZE, None], ids=["own-rgb-size", "shared-size", "no-rgb"])
+def test_sky_is_id_zero_at_max_range(backend: str, rgb_size: tuple[int, int] | None) -> None:
+    """Drawn by a sky pass with RGB at the depth's size; without it (a depth pass of its own), the
+    clear's range and the ids set after readback."""
     scene = TinyScene(flat_terrain(half_extent_m=40.0), ())
-    with make_renderer(scene, backend, rgb_size=(32, 32), depth_size=SIZE, max_range_m=60.0) as renderer:
+    with make_renderer(scene, backend, rgb_size=rgb_size, depth_size=SIZE, max_range_m=60.0) as renderer:
         views = renderer.render(Pose(0.0, 0.0, -20.0, 0.0))
     front = views["front"]
     origin, dirs = frame_rays(front)
