@@ -51,8 +51,8 @@ float value_noise(vec2 x) {
 
 vec3 sky_color(vec3 ray) {
     float up = -ray.z;
-    vec3 c = up >= 0.0 ? mix(u_sky_horizon, u_sky_zenith, pow(up, u_sky_exponent))
-                       : mix(u_sky_horizon, u_below_horizon, pow(-up, u_sky_exponent));
+    // One pow for both halves: both sides of a select are computed on llvmpipe.
+    vec3 c = mix(u_sky_horizon, up >= 0.0 ? u_sky_zenith : u_below_horizon, pow(abs(up), u_sky_exponent));
     return c + u_sun_glow * pow(max(dot(ray, u_sun), 0.0), u_sun_glow_exponent);
 }
 
