@@ -2,8 +2,8 @@
 
 Part A runs the episodes in this process, one at a time, through ``simulate_episode`` with
 ``StepTimers`` around each mission. The timers wrap the supervisor's collaborators from the outside,
-for that episode only: the renderer's ``render`` (timed inside the render worker thread, wall and
-``thread_time``), the simulated camera rig's capture (the thread hand-off is capture less render), the
+for that episode only: the renderer's ``_render_views`` (timed inside the thread that renders, wall
+and ``thread_time``), the simulated camera rig's capture (the thread hand-off is capture less render), the
 metric-side ``MeasuringRig`` (its MaxCov quadtree update is its capture less the camera rig's), the
 perception calls (the simulated observer, through the failure counter), the agent's step (timed
 inside the decision thread, with the agent's own ``timings_ms``), and the vehicle's ``execute``
@@ -46,25 +46,31 @@ PARTS: tuple[str, ...] = (
 
 
 class _TimedRenderer:
-    """The renderer, its ``render`` timed in the thread that runs it: wall, that thread's CPU time,
-    and the process's CPU time (Mesa's llvmpipe rasterises in threads of its own, which the calling
-    thread's CPU time does not see; the event loop and the decision thread are idle meanwhile)."""
+    """A renderer's ``_render_views`` timed in the thread that runs it (the backend's own or a
+    worker): wall, that thread's CPU time, and the process's CPU time (Mesa's llvmpipe rasterises in
+    threads of its own, which the calling thread's CPU time does not see; the event loop and the
+    decision thread are idle meanwhile). ``attach`` shadows the method on the instance, ``detach``
+    removes the shadow."""
 
-    def __init__(self, inner: Any) -> None:
-        self.inner = inner
+    def __init__(self, renderer: Any) -> None:
+        self.renderer = renderer
+        self._render = renderer._render_views
         self.last_ms = self.last_cpu_ms = self.last_process_cpu_ms = 0.0
 
-    def render(self, *args: Any, **kwargs: Any) -> Any:
+    def _timed(self, *args: Any) -> Any:
         t0, c0, p0 = time.perf_counter(), time.thread_time(), time.process_time()
         try:
-            return self.inner.render(*args, **kwargs)
+            return self._render(*args)
         finally:
             self.last_process_cpu_ms = (time.process_time() - p0) * 1e3
             self.last_cpu_ms = (time.thread_time() - c0) * 1e3
             self.last_ms = (time.perf_counter() - t0) * 1e3
 
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self.inner, name)
+    def attach(self) -> None:
+        setattr(self.renderer, "_render_views", self._timed)  # noqa: B010 (an instance's method)
+
+    def detach(self) -> None:
+        delattr(self.renderer, "_render_views")
 
 
 class _TimedCapture:
@@ -183,9 +189,9 @@ class StepTimers:
         """Time ``supervisor``'s collaborators while the block runs, then put them back."""
         sup: Any = supervisor
         measuring = _measuring_rig(sup.rig)
-        camera = measuring.inner  # the SimCameraRig: it renders in a worker thread
+        camera = measuring.inner  # the SimCameraRig: it renders off the event loop
         renderer = _TimedRenderer(camera.renderer)
-        self.render_backend = type(renderer.inner).__name__
+        self.render_backend = type(camera.renderer).__name__
         inner = _TimedCapture(camera)
         captures = 0
 
@@ -223,7 +229,7 @@ class StepTimers:
                     self.decision_parts.setdefault(k, []).append(v)
             return decision
 
-        camera.renderer = renderer
+        renderer.attach()
         measuring.inner = inner
         sup.rig = outer
         sup.perception = _TimedAsync(
@@ -243,7 +249,7 @@ class StepTimers:
                 setattr(sup, k, v)
             del sup._decide  # the class's method again
             measuring.inner = camera
-            camera.renderer = renderer.inner
+            renderer.detach()
 
 
 def _stats(values: list[float], total: float | None = None) -> dict[str, float]:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import asyncio
 from abc import ABC, abstractmethod
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from types import TracebackType
 
@@ -65,15 +67,29 @@ class Renderer(ABC):
         tfs = self._transforms(pose)
         images = self._kept_views(tfs)
         if images is None:
-            images = self._keep_views(tfs, self._render_views(tfs))
+            executor = self._render_executor()
+            rendered = (
+                self._render_views(tfs)
+                if executor is None
+                else executor.submit(self._render_views, tfs).result()
+            )
+            images = self._keep_views(tfs, rendered)
         return self._frames(pose, tfs, images, timestamp_us)
 
-    def render_kept(self, pose: Pose, timestamp_us: int = 0) -> ViewSet | None:
-        """``render`` if the images at ``pose`` are kept, else None: cheap enough to ask on an event
-        loop before handing a render to a worker thread."""
+    async def render_async(self, pose: Pose, timestamp_us: int = 0) -> ViewSet:
+        """``render`` for an event loop: kept images at once, else ``_render_views`` on the backend's
+        own thread (one hand-off) or on the loop's default executor."""
         tfs = self._transforms(pose)
         images = self._kept_views(tfs)
-        return None if images is None else self._frames(pose, tfs, images, timestamp_us)
+        if images is None:
+            loop = asyncio.get_running_loop()
+            rendered = await loop.run_in_executor(self._render_executor(), self._render_views, tfs)
+            images = self._keep_views(tfs, rendered)
+        return self._frames(pose, tfs, images, timestamp_us)
+
+    def _render_executor(self) -> Executor | None:
+        """The thread ``_render_views`` must run on, if the backend has one (None: any thread)."""
+        return None
 
     def _transforms(self, pose: Pose) -> list[F64]:
         return [tf_camera_to_world(pose, mount) for mount in self.rig.mounts]
@@ -116,7 +132,8 @@ class Renderer(ABC):
 
     @abstractmethod
     def _render_views(self, tfs: list[F64]) -> list[ViewImages]:
-        """One ViewImages per camera-to-world transform, in order."""
+        """One ViewImages per camera-to-world transform, in order (on ``_render_executor()``'s thread,
+        where the backend has one)."""
 
     def close(self) -> None:
         """Release backend resources; the renderer cannot render afterwards. Idempotent."""

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import asyncio
 import logging
 import math
 import time
@@ -78,21 +77,16 @@ def make_renderer(
 
 
 class SimCameraRig:
-    """companion.perception.base.CameraRig over a Renderer: renders at the given pose in a worker
-    thread (``asyncio.to_thread``) so the event loop keeps running. Timestamps are the wall clock in
-    microseconds unless a clock is given."""
+    """companion.perception.base.CameraRig over a Renderer: renders at the given pose off the event
+    loop (``Renderer.render_async``: kept images at once, else on the renderer's thread). Timestamps
+    are the wall clock in microseconds unless a clock is given."""
 
     def __init__(self, renderer: Renderer, clock_us: Callable[[], int] | None = None):
         self.renderer = renderer
         self._clock_us = clock_us or (lambda: time.time_ns() // 1000)
 
     async def capture(self, pose: Pose) -> ViewSet:
-        timestamp_us = int(self._clock_us())
-        # Kept images (a pose met again) need no worker thread.
-        kept = self.renderer.render_kept(pose, timestamp_us)
-        if kept is not None:
-            return kept
-        return await asyncio.to_thread(self.renderer.render, pose, timestamp_us)
+        return await self.renderer.render_async(pose, int(self._clock_us()))
 
     def close(self) -> None:
         self.renderer.close()

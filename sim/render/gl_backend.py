@@ -15,7 +15,7 @@ Passes per render call, all four views stacked vertically in one atlas per attac
 When RGB and depth share a size one pass writes all three; otherwise a depth/id pass and a colour
 pass run at their own sizes. Anti-aliasing is off (it would blend ids at edges). Per view, cull units
 outside the frustum are skipped. All GL calls run on one dedicated thread that owns the context, so
-``render`` may be called from any thread (e.g. ``asyncio.to_thread``).
+``render`` may be called from any thread, and ``render_async`` hands a render to that thread itself.
 """
 
 from __future__ import annotations
@@ -438,12 +438,12 @@ class ModernGLRenderer(Renderer):
 
     # -- rendering (GL thread) ---------------------------------------------------------------------------
 
-    def _render_views(self, tfs: list[F64]) -> list[ViewImages]:
+    def _render_executor(self) -> ThreadPoolExecutor:
         if self._executor is None:
             raise RuntimeError("renderer is closed")
-        return self._executor.submit(self._render_gl, tfs).result()
+        return self._executor
 
-    def _render_gl(self, tfs: list[F64]) -> list[ViewImages]:
+    def _render_views(self, tfs: list[F64]) -> list[ViewImages]:
         self._terrain_ids.use(0)
         self._terrain_colors.use(1)
         if self._shadow_tex is not None:
@@ -465,7 +465,7 @@ class ModernGLRenderer(Renderer):
                 i = np.empty((n, k.height, k.width), np.int32)
                 target.textures[-2].read_into(d)
                 target.textures[-1].read_into(i)
-                if target.sky is None:  # the pixels no surface covered hold the clear
+                if target.sky is None:  # the pixels no surface covered hold the clear (see _draw)
                     np.copyto(i, 0, where=d == np.float32(self.rig.max_range_m))
                 depth, ids = list(d), list(i)
         return [ViewImages(c, d, i) for c, d, i in zip(rgb, depth, ids, strict=True)]
@@ -476,7 +476,7 @@ class ModernGLRenderer(Renderer):
         target.fbo.use()
         target.fbo.viewport = (0, 0, k.width, len(tfs) * k.height)
         # With a sky pass every pixel of every attachment is written by geometry or sky; without,
-        # the ray depth of the pixels no surface covers is this clear (ids: see _render_gl).
+        # the ray depth of the pixels no surface covers is this clear (ids: see _render_views).
         target.fbo.clear(red=0.0 if target.sky is not None else self.rig.max_range_m, depth=1.0)
         # Every triangle faces its outward normal (sim.render.mesh), so back faces are never seen.
         ctx.enable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)

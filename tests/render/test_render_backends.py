@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import os
+import threading
 from typing import Any
 
 import cv2
@@ -160,30 +161,47 @@ def test_camera_rig_renders_off_the_event_loop(backend: str) -> None:
     assert all(f.timestamp_us == 42 for f in views.frames.values())
 
 
-def test_camera_rig_gives_kept_images_without_a_worker_thread(monkeypatch: pytest.MonkeyPatch) -> None:
-    import sim.render.factory as factory
-
-    handed_off: list[object] = []
-    to_thread = asyncio.to_thread
-
-    async def counted(fn: Any, /, *args: Any) -> Any:
-        handed_off.append(fn)
-        return await to_thread(fn, *args)
-
-    monkeypatch.setattr(factory.asyncio, "to_thread", counted)
+def test_camera_rig_hands_only_new_renders_off_the_event_loop(backend: str) -> None:
+    """Kept images come back on the event loop; a render takes one hand-off, to the backend's own
+    thread where it has one (moderngl's GL thread)."""
     clock = iter(range(1, 10))
     renderer = make_renderer(
-        DEMO, "embree", rgb_size=None, depth_size=(24, 24), config=RenderConfig(view_cache_sets=2)
+        DEMO, backend, rgb_size=None, depth_size=(24, 24), config=RenderConfig(view_cache_sets=2)
     )
+    render_threads: list[str] = []
+    inner = renderer._render_views
+
+    def noted(tfs: list[npt.NDArray[np.float64]]) -> list[ViewImages]:
+        render_threads.append(threading.current_thread().name)
+        return inner(tfs)
+
+    renderer._render_views = noted  # type: ignore[method-assign]
     rig = SimCameraRig(renderer, lambda: next(clock))
+
+    async def main() -> tuple[ViewSet, ViewSet, list[Any]]:
+        loop = asyncio.get_running_loop()
+        handed_off: list[Any] = []
+        run_in_executor = loop.run_in_executor
+
+        def counted(executor: Any, fn: Any, *args: Any) -> Any:
+            handed_off.append(fn)
+            return run_in_executor(executor, fn, *args)
+
+        loop.run_in_executor = counted  # type: ignore[method-assign]
+        first = await rig.capture(POSES[0])
+        again = await rig.capture(POSES[0])
+        await rig.capture(POSES[1])
+        return first, again, handed_off
+
     try:
-        first = asyncio.run(rig.capture(POSES[0]))
-        again = asyncio.run(rig.capture(POSES[0]))
-        asyncio.run(rig.capture(POSES[1]))
+        first, again, handed_off = asyncio.run(main())
     finally:
         rig.close()
-    assert len(handed_off) == 2  # the first and third captures rendered
+    assert len(handed_off) == 2 and len(render_threads) == 2  # the first and third captures rendered
     assert again["down"].depth_m is first["down"].depth_m and again.timestamp_us == 2
+    assert threading.main_thread().name not in render_threads
+    if backend == "moderngl":
+        assert all(name.startswith("sim-render-gl") for name in render_threads)
 
 
 def test_benchmark_reports_sets_per_second(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -259,12 +277,11 @@ def test_a_pose_met_again_gives_the_kept_images_with_the_new_timestamp(backend: 
         # Without the cache every render renders.
         fresh.render(POSES[0])
         assert len(fresh_rendered) == 2
-        assert fresh.render_kept(POSES[0]) is None
-        # What the rig asks on the event loop before handing a render to a worker thread.
-        kept = renderer.render_kept(POSES[0], timestamp_us=5)
-        assert kept is not None and kept["front"].timestamp_us == 5
-        assert kept["front"].depth_m is first["front"].depth_m
-        assert renderer.render_kept(Pose(1.0, 2.0, -3.0, 4.0)) is None
+        # The event loop's path keeps and finds the same images.
+        kept = asyncio.run(renderer.render_async(POSES[0], timestamp_us=5))
+        assert kept["front"].timestamp_us == 5 and kept["front"].depth_m is first["front"].depth_m
         assert len(rendered) == 4
+        asyncio.run(fresh.render_async(POSES[0]))
+        assert len(fresh_rendered) == 3
     with pytest.raises(RuntimeError, match="closed"):
         renderer.render(POSES[0])  # a closed renderer keeps nothing
