@@ -221,7 +221,7 @@ def _episodes_for(args: argparse.Namespace) -> tuple[list[Any], str]:
         n, total = len(episodes), len(res.episodes)
         which = f"all {n}" if n == total else f"the first {n} of {total} (--count {args.count})"
         return episodes, f"{which} in {args.episodes}"
-    episodes = generate_episodes(args.count, split=args.split, seed=args.seed)
+    episodes = generate_episodes(args.count, split=args.split, seed=args.seed, workers=args.workers)
     where = f"split {args.split}" if args.split is not None else f"seed {args.seed}"
     return episodes, f"{where}, --count {args.count}"
 

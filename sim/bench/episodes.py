@@ -39,6 +39,8 @@ YAW_DECIMALS = 6
 """Start yaw is kept to 1e-6 deg so that it survives the quaternion of the file form exactly."""
 SPLIT_SEEDS: dict[str, int] = {"dev": 20_260_000, "test": 20_270_000}
 EPISODES_PER_SCENE = 25
+_SCENES_PER_WORKER = 2
+"""``generate_episodes`` uses worker processes only for more scenes than this per worker."""
 START_ALTITUDE_AGL_M = (8.0, 14.0)
 START_CLEARANCE_M = 1.5
 START_TERRAIN_MARGIN_M = 8.0
@@ -382,14 +384,33 @@ def _episodes_for_scene(seed: int, kind: str, first_index: int, count: int, pref
     return out
 
 
-def generate_episodes(count: int, split: str | None = None, seed: int | None = None) -> list[Episode]:
+def generate_episodes(
+    count: int, split: str | None = None, seed: int | None = None, workers: int = 1
+) -> list[Episode]:
     """Deterministic episodes: ``split`` (dev/test) or any ``seed``; 25 per scene, scene kinds in turn.
 
     Scene ``k`` holds the ids ``25k`` to ``25k + 24``, so one episode can be made from its own scene
-    (``episode_at``); a scene that yields fewer leaves a gap in the ids, not a shift."""
+    (``episode_at``); a scene that yields fewer leaves a gap in the ids, not a shift. ``workers`` > 1
+    generates the scenes in that many processes: the same episodes (a scene is asked for as many as
+    the scenes before it leave to make, so from a scene that yields fewer than asked on, the rest are
+    made here, in turn)."""
     base, prefix = _sequence(split, seed)
     episodes: list[Episode] = []
     scene_index = 0
+    # Starting a process costs about a scene's generation: worth it from a few scenes per worker on.
+    if workers > 1 and count > _SCENES_PER_WORKER * workers * EPISODES_PER_SCENE:
+        from sim.bench.runner import spawn_pool
+
+        asked = [min(EPISODES_PER_SCENE, count - k) for k in range(0, count, EPISODES_PER_SCENE)]
+        with spawn_pool(min(workers, len(asked))) as pool:
+            made = pool.map(
+                _scene_episodes, *zip(*((base, prefix, k, n) for k, n in enumerate(asked)), strict=True)
+            )
+            for n, scene in zip(asked, made, strict=True):
+                episodes += scene
+                scene_index += 1
+                if len(scene) < n:
+                    break  # the scenes after it were asked for too few
     while len(episodes) < count:
         n = min(EPISODES_PER_SCENE, count - len(episodes))
         episodes += _scene_episodes(base, prefix, scene_index, n)

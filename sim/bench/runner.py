@@ -694,7 +694,8 @@ def _interrupt_between_episodes() -> Iterator[threading.Event]:
         signal.signal(signal.SIGINT, before)
 
 
-def _spawn_pool(workers: int) -> Executor:
+def spawn_pool(workers: int) -> ProcessPoolExecutor:
+    """Worker processes for the benchmark (Ctrl-C reaches only the parent)."""
     # Spawned, not forked: a forked child would inherit the parent's GL context and its thread.
     return ProcessPoolExecutor(
         max_workers=workers, mp_context=multiprocessing.get_context("spawn"), initializer=_ignore_sigint
@@ -707,7 +708,7 @@ def _run_pooled(
     executor_factory: Callable[[int], Executor] | None,
     bar: Progress | None,
 ) -> None:
-    pool = (executor_factory or _spawn_pool)(workers)
+    pool = (executor_factory or spawn_pool)(workers)
     futures: list[Future[dict[str, Any]]] = []
     try:
         futures = [pool.submit(_run_and_write, *a) for a in args]

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
 
+import sim.bench.episodes as episodes_module
+import sim.bench.runner as runner
 from sim.bench.episodes import (
     START_TERRAIN_MARGIN_M,
     episode_stats,
@@ -28,6 +31,31 @@ def test_deterministic_per_seed() -> None:
     c = generate_episodes(6, seed=124)
     assert [e.to_uavon() for e in a] == [e.to_uavon() for e in b]
     assert [e.to_uavon() for e in a] != [e.to_uavon() for e in c]
+
+
+def test_scenes_made_in_worker_processes_give_the_same_episodes(dev200) -> None:
+    assert generate_episodes(200, split="dev", workers=2) == dev200
+
+
+def test_a_scene_short_of_its_episodes_is_followed_in_turn(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The scenes after a short one were asked for too few: they are made again, as in turn."""
+    made = episodes_module._scene_episodes
+    asked: list[tuple[int, int]] = []
+
+    def short_second(base: int, prefix: str, scene_index: int, count: int) -> list:
+        asked.append((scene_index, count))
+        out = made(base, prefix, scene_index, count)
+        return out[:20] if scene_index == 1 else out
+
+    monkeypatch.setattr(episodes_module, "_scene_episodes", short_second)
+    monkeypatch.setattr(runner, "spawn_pool", ThreadPoolExecutor)  # threads see the patch
+    in_turn = generate_episodes(130, seed=31)
+    assert asked == [(0, 25), (1, 25), (2, 25), (3, 25), (4, 25), (5, 10)]  # 25 + 20 + 25 * 3 + 10
+    asked.clear()
+    pooled = generate_episodes(130, seed=31, workers=2)
+    assert pooled == in_turn and len(pooled) == 130
+    assert sorted(asked[:6]) == [(0, 25), (1, 25), (2, 25), (3, 25), (4, 25), (5, 5)]
+    assert asked[6:] == [(2, 25), (3, 25), (4, 25), (5, 10)]
 
 
 def test_feasible(dev200) -> None:
