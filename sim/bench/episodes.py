@@ -404,7 +404,7 @@ def generate_episodes(
         asked = [min(EPISODES_PER_SCENE, count - k) for k in range(0, count, EPISODES_PER_SCENE)]
         with spawn_pool(min(workers, len(asked))) as pool:
             made = pool.map(
-                _scene_episodes, *zip(*((base, prefix, k, n) for k, n in enumerate(asked)), strict=True)
+                _scene_episodes, itertools.repeat(base), itertools.repeat(prefix), range(len(asked)), asked
             )
             for n, scene in zip(asked, made, strict=True):
                 episodes += scene
